@@ -355,7 +355,7 @@ def demo_scene() -> Scene:
         camera=Camera(eye=(200.0, 200.0, 200.0), focal=100.0),
         screen=Screen(width=160, height=128),
         light=Light(position=(-20.0, 110.0, 200.0)),
-        ground=Ground(size=600.0, center=(0.0, 0.0), reflectivity=(0.6, 0.6, 0.6)),
+        ground=Ground(size=400.0, center=(0.0, 0.0), reflectivity=(0.6, 0.6, 0.6)),
         cubes=(Cube(corner=(0.0, 0.0, 10.0), size=100.0, reflectivity=(0.8, 0.0, 0.0)),),
         axes=Axes(length=50.0),
         rays=Rays(),

@@ -1,0 +1,283 @@
+"""Host geometry of the seed's transformation pipeline (plain NumPy, float64).
+
+World -> viewer (T, seed Step 1), perspective projection (Step 2), the
+virtual-to-physical screen mapping, back-face culling, near-plane clipping,
+the ray-cast shadow geometry (seed eqs. 1-5) and the diffuse value (seed
+eq. 3).  No kernels here: this module prepares finite arrays for them.
+"""
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from .scene import Cube, Ground, Scene
+
+__all__ = [
+    "CameraAngles", "camera_angles", "world_to_viewer", "to_viewer", "perspective", "to_screen",
+    "cube_vertices", "ground_corners", "FACE_NAMES", "FACE_CORNERS", "FACE_NORMALS",
+    "shadow_lambda", "shadow_point", "diffuse", "clip_polygon_near", "clip_segment_near",
+    "ground_shadow_polygon", "length_unit",
+]
+
+#: Names of a cube's faces, in the order of FACE_CORNERS / FACE_NORMALS.
+FACE_NAMES = ("top", "bottom", "+x", "-x", "+y", "-y")
+#: Corner indices (into cube_vertices) of each face, counter-clockwise seen from outside.
+FACE_CORNERS = np.array([[4, 5, 6, 7], [0, 3, 2, 1], [1, 2, 6, 5],
+                         [0, 4, 7, 3], [3, 7, 6, 2], [0, 1, 5, 4]], dtype=np.int64)
+#: Outward unit normals of the faces.
+FACE_NORMALS = np.array([[0, 0, 1], [0, 0, -1], [1, 0, 0],
+                         [-1, 0, 0], [0, 1, 0], [0, -1, 0]], dtype=np.float64)
+GROUND_NORMAL = np.array([0.0, 0.0, 1.0])
+
+
+class CameraAngles(NamedTuple):
+    """rho = |E| and the sines/cosines of theta and phi (CONVENTIONS, seed eq. 2)."""
+
+    rho: float
+    sin_theta: float
+    cos_theta: float
+    sin_phi: float
+    cos_phi: float
+
+
+def camera_angles(eye) -> CameraAngles:
+    """Angles of the camera E: sin(theta) = y_e/h, cos(theta) = x_e/h, sin(phi) = h/rho,
+    cos(phi) = z_e/rho with h = sqrt(x_e^2 + y_e^2); h = 0 takes theta = 0."""
+    xe, ye, ze = (float(c) for c in eye)
+    rho = math.hypot(xe, ye, ze)
+    if rho == 0.0:
+        raise ValueError("camera eye at the world origin: rho = 0")
+    h = math.hypot(xe, ye)
+    if h == 0.0:
+        sin_t, cos_t = 0.0, 1.0
+    else:
+        sin_t, cos_t = ye / h, xe / h
+    return CameraAngles(rho, sin_t, cos_t, h / rho, ze / rho)
+
+
+def world_to_viewer(eye) -> np.ndarray:
+    """The 4 x 4 world-to-viewer matrix T of seed Step 1 (eq. 1); viewer coordinates are
+    left-handed (x right, y up, z depth), the camera maps to the origin."""
+    rho, st, ct, sp, cp = camera_angles(eye)
+    return np.array([[-st, ct, 0.0, 0.0],
+                     [-cp * ct, -cp * st, sp, 0.0],
+                     [-sp * ct, -sp * st, -cp, rho],
+                     [0.0, 0.0, 0.0, 1.0]])
+
+
+def to_viewer(T: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Apply T (eq. 1-b) to world points of shape (..., 3)."""
+    p = np.asarray(points, dtype=np.float64)
+    return p @ T[:3, :3].T + T[:3, 3]
+
+
+def perspective(pv: np.ndarray, D: float) -> np.ndarray:
+    """Perspective projection (seed Step 2, eq. 3): x_p = D x_v / z_v, y_p = D y_v / z_v.
+    The caller guarantees z_v > 0 (points are clipped against the near plane first)."""
+    pv = np.asarray(pv, dtype=np.float64)
+    return D * pv[..., :2] / pv[..., 2:3]
+
+
+def to_screen(pp: np.ndarray, width: int, height: int, scale: float) -> np.ndarray:
+    """Virtual-to-physical mapping: u = W/2 + s x_p, v = H/2 - s y_p (row 0 at the top)."""
+    pp = np.asarray(pp, dtype=np.float64)
+    u = width / 2.0 + scale * pp[..., 0]
+    v = height / 2.0 - scale * pp[..., 1]
+    return np.stack([u, v], axis=-1)
+
+
+def cube_vertices(lo, hi) -> np.ndarray:
+    """The 8 vertices of the box [lo, hi]: bottom four counter-clockwise from lo, then the
+    top four above them (the seed's P_1..P_8)."""
+    x0, y0, z0 = lo
+    x1, y1, z1 = hi
+    return np.array([[x0, y0, z0], [x1, y0, z0], [x1, y1, z0], [x0, y1, z0],
+                     [x0, y0, z1], [x1, y0, z1], [x1, y1, z1], [x0, y1, z1]], dtype=np.float64)
+
+
+def ground_corners(ground: Ground) -> np.ndarray:
+    """The ground square's corners on z = 0, counter-clockwise seen from above."""
+    cx, cy = ground.center
+    r = ground.size / 2.0
+    return np.array([[cx - r, cy - r, 0.0], [cx + r, cy - r, 0.0],
+                     [cx + r, cy + r, 0.0], [cx - r, cy + r, 0.0]])
+
+
+def shadow_lambda(P: np.ndarray, Ps, n=GROUND_NORMAL, a=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """lambda = n.(a - P_i) / n.(P_s - P_i) (seed eq. 5) for each point P_i; NaN where the
+    denominator is 0 (the light level with the vertex: the shadow point is at infinity)."""
+    P = np.atleast_2d(np.asarray(P, dtype=np.float64))
+    n = np.asarray(n, dtype=np.float64)
+    num = (np.asarray(a, dtype=np.float64) - P) @ n
+    den = (np.asarray(Ps, dtype=np.float64) - P) @ n
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lam = np.where(den != 0.0, num / np.where(den != 0.0, den, 1.0), np.nan)
+    return lam
+
+
+def shadow_point(P: np.ndarray, Ps, lam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The ray equation R = P_i + lambda (P_s - P_i) (seed eq. 1) at each lambda, and a mask of
+    the vertices that really cast a shadow point onto the ground: the light strictly above the
+    vertex and the vertex not below the ground (lambda <= 0, finite)."""
+    P = np.atleast_2d(np.asarray(P, dtype=np.float64))
+    Ps = np.asarray(Ps, dtype=np.float64)
+    casts = np.isfinite(lam) & (lam <= 0.0) & (Ps[2] > P[:, 2])
+    lam0 = np.where(casts, lam, 0.0)
+    R = P + lam0[:, None] * (Ps - P)
+    R[casts, 2] = 0.0
+    return R, casts
+
+
+def diffuse(P: np.ndarray, n, K, Ps) -> np.ndarray:
+    """Diffuse reflection I_c = K_c cos(phi) / |r|^2 with r = P_s - P and
+    cos(phi) = n.r / (|n| |r|) (seed eq. 3), Lambert-clamped: 0 where n.r <= 0 or r = 0.
+    P (N, 3), n (3,) or (N, 3), K (3,); returns (N, 3)."""
+    P = np.atleast_2d(np.asarray(P, dtype=np.float64))
+    r = np.asarray(Ps, dtype=np.float64) - P
+    n = np.broadcast_to(np.asarray(n, dtype=np.float64), P.shape)
+    nr = np.sum(n * r, axis=1)
+    d2 = np.sum(r * r, axis=1)
+    nn = np.sqrt(np.sum(n * n, axis=1))
+    ok = (nr > 0.0) & (d2 > 0.0)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        g = np.where(ok, nr / (nn * np.sqrt(d2) * d2), 0.0)
+    g = np.where(np.isfinite(g), g, 0.0)
+    return g[:, None] * np.asarray(K, dtype=np.float64)[None, :]
+
+
+# ---------------------------------------------------------------------------
+# clipping against the near plane z_v = near (no division by z_v <= 0, ever)
+
+
+def _lerp_canonical(a: np.ndarray, b: np.ndarray, fa: np.ndarray, fb: np.ndarray,
+                    da: float, db: float) -> tuple[np.ndarray, np.ndarray]:
+    """Point where an edge crosses the plane, computed from the endpoints in a canonical
+    order so two faces that share the edge get the bit-identical point."""
+    if tuple(b) < tuple(a):
+        a, b, fa, fb, da, db = b, a, fb, fa, db, da
+    t = da / (da - db)
+    return a + t * (b - a), fa + t * (fb - fa)
+
+
+def clip_polygon_near(pv: np.ndarray, attrs: np.ndarray, near: float) -> tuple[np.ndarray, np.ndarray]:
+    """Sutherland-Hodgman clip of a convex polygon (viewer coordinates (n, 3), per-vertex
+    attributes (n, k)) to the half-space z_v >= near; attributes are interpolated linearly
+    along the clipped edges.  Returns possibly empty arrays."""
+    out_p, out_a = [], []
+    n = len(pv)
+    d = pv[:, 2] - near
+    for i in range(n):
+        j = (i + 1) % n
+        if d[i] >= 0.0:
+            out_p.append(pv[i])
+            out_a.append(attrs[i])
+        if (d[i] >= 0.0) != (d[j] >= 0.0):
+            p, a = _lerp_canonical(pv[i], pv[j], attrs[i], attrs[j], d[i], d[j])
+            p[2] = max(p[2], near)
+            out_p.append(p)
+            out_a.append(a)
+    if not out_p:
+        return np.empty((0, 3)), np.empty((0, attrs.shape[1]))
+    return np.array(out_p), np.array(out_a)
+
+
+def clip_segment_near(a: np.ndarray, b: np.ndarray, near: float) -> tuple[np.ndarray, np.ndarray] | None:
+    """Clip a viewer-space segment to z_v >= near; None when it lies wholly behind."""
+    da, db = a[2] - near, b[2] - near
+    if da < 0.0 and db < 0.0:
+        return None
+    if da >= 0.0 and db >= 0.0:
+        return a, b
+    t = da / (da - db)
+    c = a + t * (b - a)
+    c[2] = max(c[2], near)
+    return (a, c) if da >= 0.0 else (c, b)
+
+
+def clip_polygon_halfplane(poly: np.ndarray, nrm: np.ndarray, c: float) -> np.ndarray:
+    """Clip a convex 2D polygon (n, 2) to the half-plane nrm . x + c >= 0."""
+    if len(poly) == 0:
+        return poly
+    d = poly @ nrm + c
+    out = []
+    n = len(poly)
+    for i in range(n):
+        j = (i + 1) % n
+        if d[i] >= 0.0:
+            out.append(poly[i])
+        if (d[i] >= 0.0) != (d[j] >= 0.0):
+            t = d[i] / (d[i] - d[j])
+            out.append(poly[i] + t * (poly[j] - poly[i]))
+    return np.array(out) if out else np.empty((0, 2))
+
+
+# ---------------------------------------------------------------------------
+# shadows on the ground
+
+
+def ground_shadow_polygon(lo, hi, Ps, square: np.ndarray) -> np.ndarray:
+    """The shadow that the box [lo, hi] casts from the point light P_s on the ground,
+    clipped to the ground square (4, 2): a convex polygon (k, 2) in x_w-y_w, possibly empty.
+
+    A ground point G is in shadow when the ray from P_s towards G meets the box (seed eq. 1).
+    The directions from P_s that meet the box form the convex cone spanned by the vertices
+    P_i - P_s; when the light is above every vertex its slice by z = 0 is the convex hull of
+    the shadow points P_i + lambda (P_s - P_i) (eq. 5).  Clipping the ground square by the
+    cone's facets also covers the lights level with or below vertices (an unbounded shadow,
+    clipped to the ground, no infinite point ever formed) and a light inside the box (the
+    whole ground is dark)."""
+    Ps = np.asarray(Ps, dtype=np.float64)
+    zs = Ps[2]
+    if zs <= 0.0 or hi[2] <= 0.0:
+        return np.empty((0, 2))
+    lo = (lo[0], lo[1], max(lo[2], 0.0))
+    v = cube_vertices(lo, hi) - Ps
+    vlen = np.sqrt(np.sum(v * v, axis=1))
+    poly = np.asarray(square, dtype=np.float64)
+    for i in range(8):
+        for j in range(i + 1, 8):
+            nrm = np.cross(v[i], v[j])
+            nl = math.sqrt(float(nrm @ nrm))
+            if nl <= 1e-12 * vlen[i] * vlen[j]:
+                continue
+            s = v @ nrm
+            tol = 1e-12 * nl * vlen
+            if np.all(s >= -tol):
+                pass
+            elif np.all(s <= tol):
+                nrm = -nrm
+            else:
+                continue
+            # facet half-space nrm . d >= 0 with d = (G_x - x_s, G_y - y_s, -z_s)
+            c = -nrm[0] * Ps[0] - nrm[1] * Ps[1] - nrm[2] * zs
+            poly = clip_polygon_halfplane(poly, nrm[:2], c)
+            if len(poly) < 3:
+                return np.empty((0, 2))
+    return poly
+
+
+# ---------------------------------------------------------------------------
+# scale handling
+
+
+def length_unit(scene: Scene) -> float:
+    """A power of two near rho = |E|.  The kernels work in world units divided by it, so
+    scenes of any size (1e-30 .. 1e30) stay inside float32's range, and the division is exact
+    in binary floating point (the picture is scale-invariant bit for bit for powers of 2)."""
+    rho = math.hypot(*scene.camera.eye)
+    return math.ldexp(1.0, math.frexp(rho)[1])
+
+
+def box_distance(lo, hi, p) -> float:
+    """Euclidean distance from point p to the box [lo, hi] (0 inside)."""
+    d = np.maximum(np.maximum(np.asarray(lo) - p, 0.0), np.asarray(p) - np.asarray(hi))
+    return float(np.sqrt(np.sum(d * d)))
+
+
+def cube_box(cube: Cube, unit: float = 1.0) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """The cube's minimum and maximum corners divided by unit."""
+    lo = tuple(c / unit for c in cube.corner)
+    hi = tuple(c / unit for c in cube.far_corner)
+    return lo, hi
