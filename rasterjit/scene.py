@@ -25,6 +25,8 @@ __all__ = [
 
 #: Largest accepted screen side in pixels.
 MAX_PIXELS_SIDE = 16384
+#: Largest accepted magnitude of a coordinate or length (keeps every square finite).
+MAX_LENGTH = 1e100
 
 
 class SceneError(ValueError):
@@ -53,24 +55,32 @@ def _number(name: str, value: Any) -> float:
     return x
 
 
-def _positive(name: str, value: Any) -> float:
+def _length(name: str, value: Any) -> float:
     x = _number(name, value)
+    if abs(x) > MAX_LENGTH:
+        raise SceneError(f"{name} must be within +-{MAX_LENGTH:g}, got {value!r}")
+    return x
+
+
+def _positive(name: str, value: Any) -> float:
+    x = _length(name, value)
     if x <= 0:
         raise SceneError(f"{name} must be > 0, got {_fmt(value)}")
     return x
 
 
-def _vector(name: str, value: Any, n: int) -> tuple[float, ...]:
+def _vector(name: str, value: Any, n: int, check=None) -> tuple[float, ...]:
     if isinstance(value, (str, bytes)) or not hasattr(value, "__len__"):
         raise SceneError(f"{name} must be a list of {n} numbers, got {value!r}")
     items = list(value)
     if len(items) != n:
         raise SceneError(f"{name} must be a list of {n} numbers, got {len(items)} values: {value!r}")
-    return tuple(_number(f"{name}[{i}]", v) for i, v in enumerate(items))
+    check = check or _length
+    return tuple(check(f"{name}[{i}]", v) for i, v in enumerate(items))
 
 
 def _reflectivity(name: str, value: Any) -> tuple[float, float, float]:
-    k = _vector(name, value, 3)
+    k = _vector(name, value, 3, _number)
     for i, c in enumerate(k):
         if not 0.0 <= c <= 1.0:
             raise SceneError(f"{name}[{i}] must be in [0, 1], got {_fmt(c)}")
@@ -103,8 +113,6 @@ class Camera:
         eye = _vector("camera.eye", self.eye, 3)
         if eye == (0.0, 0.0, 0.0):
             raise SceneError("camera.eye must not be the world origin (rho = |E| = 0), got [0, 0, 0]")
-        if not math.isfinite(math.hypot(*eye)):
-            raise SceneError(f"camera.eye is too large (|E| overflows), got {list(eye)}")
         object.__setattr__(self, "eye", eye)
         object.__setattr__(self, "focal", _positive("camera.focal", self.focal))
 

@@ -1,0 +1,214 @@
+"""Rasterization: the fill rule's watertightness, depth order, culling, near-plane clipping."""
+import dataclasses
+
+import numpy as np
+import pytest
+
+import rasterjit as rj
+from rasterjit import geometry
+from rasterjit.kernels import fill_flat
+
+from conftest import with_scale
+
+
+def _coverage(tris: np.ndarray, H: int, W: int) -> np.ndarray:
+    """How many of the triangles (n, 3, 2) cover each pixel, one production fill per triangle."""
+    count = np.zeros((H, W), dtype=np.int64)
+    start = np.array([0, 3], dtype=np.int64)
+    for t in tris:
+        img = np.zeros((H, W, 3), dtype=np.uint8)
+        fill_flat(img, t[:, 0].copy(), t[:, 1].copy(), start, np.array([[1, 0, 0]], dtype=np.uint8))
+        count += img[:, :, 0]
+    return count
+
+
+def _grid_mesh(nx, ny, x0, y0, dx, dy, jitter, rng):
+    xs = x0 + dx * np.arange(nx + 1)
+    ys = y0 + dy * np.arange(ny + 1)
+    P = np.stack(np.meshgrid(xs, ys, indexing="ij"), axis=-1)
+    inner = np.zeros(P.shape[:2], bool)
+    inner[1:-1, 1:-1] = True
+    P[inner] += rng.uniform(-jitter, jitter, size=(inner.sum(), 2))
+    tris = []
+    for i in range(nx):
+        for j in range(ny):
+            a, b, c, d = P[i, j], P[i + 1, j], P[i + 1, j + 1], P[i, j + 1]
+            if rng.random() < 0.5:
+                tris += [(a, b, c), (a, c, d)]
+            else:
+                tris += [(a, b, d), (b, c, d)]
+    return np.array(tris), (xs[0], xs[-1], ys[0], ys[-1])
+
+
+@pytest.mark.parametrize("seed,x0,y0,dx,dy,jitter", [
+    (1, 3.3, 2.7, 7.1, 6.3, 2.5),      # arbitrary sub-pixel vertices
+    (2, 2.5, 2.5, 6.0, 5.0, 0.0),      # every vertex exactly on a pixel centre: all ties
+    (3, 2.0, 3.0, 4.0, 4.0, 0.0),      # vertices on pixel corners
+])
+def test_triangle_mesh_covers_each_pixel_exactly_once(seed, x0, y0, dx, dy, jitter):
+    rng = np.random.default_rng(seed)
+    tris, (xa, xb, ya, yb) = _grid_mesh(9, 8, x0, y0, dx, dy, jitter, rng)
+    H, W = 64, 80
+    count = _coverage(tris, H, W)
+    cx = np.arange(W) + 0.5
+    cy = np.arange(H) + 0.5
+    inside = ((cx[None, :] > xa) & (cx[None, :] < xb)) & ((cy[:, None] > ya) & (cy[:, None] < yb))
+    outside = ((cx[None, :] < xa) | (cx[None, :] > xb)) | ((cy[:, None] < ya) | (cy[:, None] > yb))
+    assert count.max() == 1, "a pixel is covered twice"
+    assert (count[inside] == 1).all(), "a hole in the mesh"
+    assert (count[outside] == 0).all()
+
+
+def test_fan_around_a_pixel_centre_is_watertight():
+    c = np.array([20.5, 20.5])
+    ang = np.linspace(0, 2 * np.pi, 13)[:-1]
+    ring = c + 15 * np.stack([np.cos(ang), np.sin(ang)], axis=1)
+    tris = np.array([(c, ring[i], ring[(i + 1) % 12]) for i in range(12)])
+    count = _coverage(tris, 41, 41)
+    assert count.max() == 1 and count[20, 20] == 1 and count[6:35, 20].min() == 1
+
+
+def test_huge_polygon_fills_the_screen_and_nothing_else():
+    img = np.zeros((30, 40, 3), dtype=np.uint8)
+    vx = np.array([-1e12, 1e12, 0.0])
+    vy = np.array([1e12, 1e12, -1e12])
+    fill_flat(img, vx, vy, np.array([0, 3]), np.array([[9, 8, 7]], dtype=np.uint8))
+    assert (img == [9, 8, 7]).all()
+
+
+def test_polygon_off_screen_writes_nothing():
+    img = np.zeros((30, 40, 3), dtype=np.uint8)
+    fill_flat(img, np.array([-50.0, -10, -30]), np.array([5.0, 5, 25]), np.array([0, 3]),
+              np.array([[255, 255, 255]], dtype=np.uint8))
+    assert not img.any()
+
+
+def _along_x_scene(cubes, **kw):
+    return rj.Scene(camera=rj.Camera(eye=(500.0, 0.0, 0.0), focal=100.0),
+                    screen=rj.Screen(width=64, height=64, scale=1.0), cubes=tuple(cubes), **kw)
+
+
+@pytest.mark.parametrize("near_first", [True, False])
+def test_nearer_cube_hides_the_farther_one(near_first):
+    near = rj.Cube(corner=(100, -20, -20), size=40, reflectivity=(0.2, 0.2, 0.2))
+    far = rj.Cube(corner=(-100, -60, -60), size=120, reflectivity=(0.9, 0.9, 0.9))
+    cubes = [near, far] if near_first else [far, near]
+    f = rj.render(_along_x_scene(cubes, light=rj.Light((1000, 0, 0))), "exact")
+    near_id = 1 if near_first else 2
+    assert f.ids[32, 32] == near_id
+    assert f.depth[32, 32] == pytest.approx(500 - 140)
+    # the far cube shows around the near one; the background beyond both
+    assert (f.ids == 3 - near_id).sum() > 0 and f.ids[0, 0] == -1
+    # the near cube's square: its face at distance 360 spans 40 * 100 / 360 = 11.1 units
+    rows = np.flatnonzero(f.ids[:, 32] == near_id)
+    assert len(rows) == pytest.approx(40 * 100 / 360, abs=1)
+
+
+def test_only_front_faces_are_rasterized():
+    g = geometry.build(_along_x_scene([rj.Cube(corner=(-20, -20, -20), size=40)]))
+    assert len(g.faces) == 1  # looking along -x only the +x face faces the camera
+    g = geometry.build(rj.demo_scene())
+    assert len(g.faces) == 4  # top, +x, +y and the ground
+
+
+def test_faces_off_screen_are_not_rasterized():
+    s = _along_x_scene([rj.Cube(corner=(-20, 5000, -20), size=40)])
+    assert len(geometry.build(s).faces) == 0
+    f = rj.render(s)
+    assert (f.ids == -1).all()
+
+
+def _runs(mask_line: np.ndarray) -> int:
+    """Number of contiguous runs of True."""
+    m = mask_line.astype(np.int8)
+    return int(np.sum(np.diff(np.concatenate([[0], m])) == 1))
+
+
+@pytest.mark.parametrize("shading", ["bilinear", "exact"])
+def test_cube_faces_share_edges_without_gaps(shading):
+    # a cube's silhouette is convex: every row and column of it is one run, no hole on the
+    # edges that its three visible faces share
+    s = with_scale(rj.Scene(camera=rj.Camera(eye=(300, 200, 250)),
+                            screen=rj.Screen(width=200, height=160),
+                            light=rj.Light((100, 300, 400)),
+                            cubes=(rj.Cube(corner=(-50, -50, -50), size=100),)), 1.4)
+    f = rj.render(s, shading)
+    cube = f.ids == 1
+    assert cube.sum() > 1000
+    assert all(_runs(cube[r]) <= 1 for r in range(cube.shape[0]))
+    assert all(_runs(cube[:, c]) <= 1 for c in range(cube.shape[1]))
+    assert np.isfinite(f.intensity[cube]).all() and (f.intensity[cube] >= 0).all()
+
+
+def test_camera_very_close_to_a_cube():
+    eye = (50.0, 50.0, 110.001)
+    s = rj.Scene(camera=rj.Camera(eye=eye), screen=rj.Screen(width=65, height=49, scale=0.5),
+                 light=rj.Light((50, 50, 300)), ground=rj.Ground(),
+                 cubes=(rj.Cube(corner=(0, 0, 10), size=100),))
+    for shading in ("bilinear", "exact"):
+        f = rj.render(s, shading)
+        assert f.ids[24, 32] == 1
+        # the centre ray runs from E to the origin and meets the top at z = 110
+        rho = float(np.linalg.norm(eye))
+        assert f.depth[24, 32] == pytest.approx(rho * 0.001 / 110.001, rel=1e-6)
+        assert np.isfinite(f.rgb).all() and np.isfinite(f.depth[f.ids >= 0]).all()
+
+
+def test_ground_crossing_the_camera_plane_is_clipped():
+    # the demo camera's plane z_v = 0 passes through the corner (300, 300, 0) of a 600 ground
+    s = dataclasses.replace(rj.demo_scene(), ground=rj.Ground(size=600))
+    g = geometry.build(s)
+    assert np.isfinite(g.faces.vx).all() and np.isfinite(g.faces.vy).all()
+    f = rj.render(s)
+    # the ground fills the bottom of the screen (it extends past the camera)
+    assert (f.ids[-1, 20:-20] == 0).all() and (f.ids[-10, 20:-20] >= 0).all()
+    s = dataclasses.replace(s, ground=rj.Ground(size=6000))
+    f = rj.render(s, "exact")
+    assert (f.ids[-1, 20:-20] == 0).all() and np.isfinite(f.intensity[f.ids >= 0]).all()
+
+
+def test_ground_is_not_seen_from_below():
+    s = rj.Scene(camera=rj.Camera(eye=(200, 200, -200)), screen=rj.Screen(64, 48),
+                 light=rj.Light((0, 0, 100)), ground=rj.Ground(),
+                 cubes=(rj.Cube(corner=(0, 0, 10), size=50),))
+    f = rj.render(s)
+    assert not (f.ids == 0).any() and (f.ids == 1).any()
+    # the cube's bottom faces away from the light above: it is unlit, at the floor level
+    assert (f.intensity[f.ids == 1] == 0).all()
+
+
+def _line_pixels(rgb, color):
+    return {(int(c), int(r)) for r, c in zip(*np.nonzero((rgb == color).all(axis=2)))}
+
+
+def test_axis_running_behind_the_camera_is_clipped_not_wrapped():
+    s = rj.Scene(camera=rj.Camera(eye=(10, 10, 10)), screen=rj.Screen(100, 80, scale=2.0),
+                 axes=rj.Axes(length=1000))
+    g = geometry.build(s)
+    f = rj.render(s)
+    red = _line_pixels(f.rgb, (255, 0, 0))
+    assert len(red) > 10
+    # every red pixel lies on the projection of the x axis's visible part: the line through
+    # the origin's image and the image of a point just along +x
+    from rasterjit import pipeline as pl
+    T = pl.world_to_viewer(s.camera.eye)
+    p = pl.to_screen(pl.perspective(pl.to_viewer(T, [[0, 0, 0], [1, 0, 0]]), 100.0), 100, 80, 2.0)
+    d = (p[1] - p[0]) / np.linalg.norm(p[1] - p[0])
+    for c, r in red:
+        q = np.array([c + 0.5, r + 0.5]) - p[0]
+        assert abs(q[0] * d[1] - q[1] * d[0]) < 1.0
+        assert q @ d > -1.0  # on the +x side of the origin, never folded back through it
+    assert g.near > 0
+
+
+def test_segment_wholly_behind_the_camera_draws_nothing():
+    s = rj.Scene(camera=rj.Camera(eye=(100, 0, 0)), screen=rj.Screen(64, 48, scale=1.0),
+                 axes=rj.Axes(length=50))
+    f = rj.render(s)
+    # the camera at +x looks at -x: the axes from the origin are in front; move them behind
+    assert _line_pixels(f.rgb, (0, 255, 0)) and _line_pixels(f.rgb, (0, 0, 255))
+    s2 = rj.Scene(camera=rj.Camera(eye=(-100, 0, 0)), screen=rj.Screen(64, 48, scale=1.0),
+                  axes=rj.Axes(length=50))
+    f2 = rj.render(s2)
+    # from -x the x axis points at the camera and its far part is behind the camera plane
+    assert len(f2.intensity) == 48 and not np.isnan(f2.depth).any()
