@@ -10,8 +10,10 @@ import math
 
 from numba import njit
 
+from ._config import CACHE
 
-@njit(cache=True, inline="always")
+
+@njit(cache=CACHE, inline="always")
 def _axis_range(a0, a1, b0, b1, n_major, n_minor):
     """Major-axis pixel range [lo, hi] of the segment whose minor coordinate stays on the
     screen; coordinates are in pixel-index space (pixel centres at integers)."""
@@ -31,7 +33,7 @@ def _axis_range(a0, a1, b0, b1, n_major, n_minor):
     return lo, hi
 
 
-@njit(cache=True, inline="always")
+@njit(cache=CACHE, inline="always")
 def _plot_major(rgb, a0, b0, a1, b1, n_major, n_minor, x_major, c0, c1, c2):
     if a1 < a0:
         a0, a1, b0, b1 = a1, a0, b1, b0
@@ -56,7 +58,7 @@ def _plot_major(rgb, a0, b0, a1, b1, n_major, n_minor, x_major, c0, c1, c2):
             rgb[k, j, 2] = c2
 
 
-@njit(cache=True)
+@njit(cache=CACHE)
 def draw_lines(rgb, x0, y0, x1, y1, colors):
     """Draw segments (x0, y0) -> (x1, y1) (screen pixels, centres at +0.5) into the
     (H, W, 3) uint8 image with colours (n, 3) uint8; later segments over earlier ones.

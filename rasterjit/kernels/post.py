@@ -5,8 +5,10 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from ._config import CACHE, PARALLEL
 
-@njit(parallel=True, cache=True)
+
+@njit(parallel=PARALLEL, cache=CACHE)
 def intensity_range(intensity, ids):
     """(I_min, I_max) over every channel of every surface pixel (ids >= 0); (inf, -inf)
     when the frame has no surface pixel."""
@@ -29,7 +31,7 @@ def intensity_range(intensity, ids):
     return lo.min(), hi.max()
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=PARALLEL, cache=CACHE)
 def to_levels(intensity, ids, i_min, i_max, floor, rgb):
     """L = floor + (255 - floor)(I - I_min)/(I_max - I_min), rounded, on surface pixels.
     A uniform frame (I_max = I_min) is at 255 when lit and at the floor when dark."""

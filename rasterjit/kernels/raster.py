@@ -20,8 +20,10 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from ._config import CACHE, PARALLEL
 
-@njit(cache=True, inline="always")
+
+@njit(cache=CACHE, inline="always")
 def row_span(vx, vy, s, e, yc):
     """Left and right crossings of the row y = yc with the convex polygon s:e.
 
@@ -51,7 +53,7 @@ def row_span(vx, vy, s, e, yc):
     return xl < xr, xl, al, bl, tl, xr, ar, br, tr
 
 
-@njit(cache=True, inline="always")
+@njit(cache=CACHE, inline="always")
 def col_range(xl, xr, width):
     """Columns c0:c1 whose centres c + 0.5 lie in [xl, xr), clipped to the screen."""
     c0 = math.ceil(xl - 0.5)
@@ -63,7 +65,7 @@ def col_range(xl, xr, width):
     return int(c0), int(c1)
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=PARALLEL, cache=CACHE)
 def raster_ids(ids, inv_z, vx, vy, start, r0, r1, plane, poly_id):
     """Visibility only: nearest polygon id and 1/z per pixel (scenes without a light)."""
     H, W = ids.shape
@@ -87,7 +89,7 @@ def raster_ids(ids, inv_z, vx, vy, start, r0, r1, plane, poly_id):
                     ids[row, col] = pid
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=PARALLEL, cache=CACHE)
 def raster_gouraud(ids, inv_z, intensity, vx, vy, vI, start, r0, r1, plane, poly_id):
     """Seed "Phase I" bilinear shading: the diffuse values vI (per vertex, 3 channels) are
     interpolated along the edges to the row, then along the span (vertex -> edges -> spans)."""
@@ -126,7 +128,7 @@ def raster_gouraud(ids, inv_z, intensity, vx, vy, vI, start, r0, r1, plane, poly
                     intensity[row, col, 2] = l2 + t * d2
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=PARALLEL, cache=CACHE)
 def raster_exact(ids, inv_z, intensity, vx, vy, start, r0, r1, plane, poly_id,
                  normal, refl, eye, light, ray0, ray_u, ray_v):
     """Exact diffuse shading: at the surface point under every pixel centre,
@@ -174,7 +176,7 @@ def raster_exact(ids, inv_z, intensity, vx, vy, start, r0, r1, plane, poly_id,
                     intensity[row, col, 2] = k2 * g
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=PARALLEL, cache=CACHE)
 def fill_shadow(ids, intensity, shadow, vx, vy, start, r0, r1):
     """Shadow polygons on the ground: visible ground pixels (id 0) inside a polygon receive
     no direct light (intensity 0) and are marked in the shadow mask."""
@@ -197,7 +199,7 @@ def fill_shadow(ids, intensity, shadow, vx, vy, start, r0, r1):
                     intensity[row, col, 2] = 0.0
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=PARALLEL, cache=CACHE)
 def fill_flat(rgb, vx, vy, start, colors):
     """Flat-colour fill of convex polygons into an (H, W, 3) uint8 image, later polygons
     over earlier ones; the same fill rule as every kernel here.  Coordinates may be any

@@ -1,0 +1,138 @@
+"""The demo picture shows every element; Frame's outputs (PNG, RGB565) and post-processing."""
+import dataclasses
+
+import numpy as np
+import pytest
+from PIL import Image
+
+import rasterjit as rj
+from rasterjit.frame import rgb_to_rgb565
+from rasterjit.kernels import to_levels
+
+from conftest import run_cli
+
+
+def _count(rgb, color):
+    return int((rgb == np.array(color, dtype=np.uint8)).all(axis=2).sum())
+
+
+@pytest.fixture(scope="module")
+def demo_png(tmp_path_factory):
+    out = tmp_path_factory.mktemp("demo") / "demo.png"
+    r = run_cli("demo", "-o", str(out))
+    assert r.returncode == 0, r.stderr
+    assert out.exists() and "wrote" in r.stdout
+    return np.asarray(Image.open(out).convert("RGB"))
+
+
+def test_demo_png_is_the_lcd_size(demo_png):
+    assert demo_png.shape == (128, 160, 3)
+
+
+def test_demo_shows_axes_rays_and_light(demo_png):
+    assert _count(demo_png, (255, 0, 0)) >= 3      # x axis, red
+    assert _count(demo_png, (0, 0, 255)) >= 3      # z axis, blue
+    assert _count(demo_png, (0, 255, 0)) >= 150    # y axis and the eight ray segments, green
+    assert _count(demo_png, (255, 255, 0)) >= 5    # the light marker
+
+
+def test_demo_shows_a_shaded_red_cube_and_a_shadow():
+    scene = dataclasses.replace(rj.demo_scene(), axes=None, rays=None)
+    for shading in ("bilinear", "exact"):
+        f = rj.render(scene, shading)
+        cube = f.ids == 1
+        top = cube & (f.intensity[:, :, 0] > 0)
+        assert top.sum() > 100
+        red = f.rgb[top]
+        assert red[:, 0].max() > 200 and (red[:, 1] == red[:, 2]).all()
+        assert (red[:, 0] > red[:, 1]).all()
+        ground, shadow = f.ids == 0, f.shadow
+        lit_ground = ground & ~shadow
+        assert shadow.sum() > 100 and lit_ground.sum() > 1000
+        # shadow (and unlit) pixels are darker than every lit pixel of the same surface
+        assert f.rgb[shadow].max() < f.rgb[lit_ground].min()
+        assert (f.intensity[shadow] == 0).all() and (f.intensity[lit_ground] > 0).all()
+        marker = (f.rgb == [255, 255, 0]).all(axis=2)
+        assert marker.sum() >= 5 and (f.rgb[(f.ids == -1) & ~marker] == 0).all()
+
+
+def test_demo_uses_the_seed_post_processing():
+    clean = dataclasses.replace(rj.demo_scene(), axes=None, rays=None, light=None)
+    clean = dataclasses.replace(clean, light=rj.demo_scene().light)  # keep the light, no lines
+    f = rj.render(clean)
+    assert "draw_lines" in f.stages  # the light marker is still drawn
+    lo, hi = f.intensity_range
+    surface = (f.ids >= 0) & ~(f.rgb == [255, 255, 0]).all(axis=2)
+    assert lo == 0.0 and hi == pytest.approx(np.nanmax(f.intensity))
+    L = 20 + 235 * (f.intensity[surface] - lo) / (hi - lo)
+    np.testing.assert_array_equal(f.rgb[surface], np.floor(L + 0.5).astype(np.uint8))
+
+
+def test_frame_fields(demo):
+    f = rj.render(demo)
+    H, W = 128, 160
+    assert f.rgb.shape == (H, W, 3) and f.rgb.dtype == np.uint8
+    assert f.intensity.shape == (H, W, 3) and f.intensity.dtype == np.float64
+    assert f.ids.shape == (H, W) and set(np.unique(f.ids)) == {-1, 0, 1}
+    assert f.depth.shape == (H, W)
+    bg = f.ids == -1
+    assert np.isnan(f.intensity[bg]).all() and np.isinf(f.depth[bg]).all()
+    assert np.isfinite(f.intensity[~bg]).all() and (f.depth[~bg] > 0).all()
+
+
+def test_save_png_and_repr(tmp_path, demo):
+    f = rj.render(demo)
+    p = tmp_path / "f.png"
+    f.save(p)
+    np.testing.assert_array_equal(np.asarray(Image.open(p)), f.rgb)
+    assert f._repr_png_()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_rgb565_packs_5_6_5_bits():
+    rgb = np.array([[[255, 255, 255], [255, 0, 0], [0, 255, 0], [0, 0, 255], [8, 4, 8], [7, 3, 7]]],
+                   dtype=np.uint8)
+    np.testing.assert_array_equal(rgb_to_rgb565(rgb),
+                                  [[0xFFFF, 0xF800, 0x07E0, 0x001F, 0x0821, 0x0000]])
+    f = rj.render(rj.demo_scene())
+    v = f.rgb565()
+    assert v.dtype == np.uint16 and v.shape == (128, 160)
+    np.testing.assert_array_equal(v >> 11, f.rgb[:, :, 0] >> 3)
+
+
+def test_uniform_frame_does_not_divide_by_zero():
+    ids = np.zeros((4, 5), dtype=np.int64)
+    rgb = np.zeros((4, 5, 3), dtype=np.uint8)
+    to_levels(np.full((4, 5, 3), 3e-5), ids, 3e-5, 3e-5, 20.0, rgb)
+    assert (rgb == 255).all()
+    to_levels(np.zeros((4, 5, 3)), ids, 0.0, 0.0, 20.0, rgb)
+    assert (rgb == 20).all()
+
+
+def test_ground_lit_from_below_is_dark_at_the_floor():
+    s = rj.Scene(camera=rj.Camera(eye=(200, 200, 200)), screen=rj.Screen(64, 48, scale=1.0),
+                 light=rj.Light((1000, -1000, -50)), ground=rj.Ground(size=100))
+    f = rj.render(s)
+    g = f.ids == 0
+    assert g.sum() > 100 and (f.intensity[g] == 0).all() and (f.rgb[g] == 20).all()
+    assert "fill_shadow" not in f.stages
+
+
+def test_scene_without_light_is_drawn_unshaded_in_its_colours():
+    s = dataclasses.replace(rj.demo_scene(), light=None, rays=None, axes=None)
+    f = rj.render(s)
+    assert (f.rgb[f.ids == 1] == [204, 0, 0]).all()
+    assert (f.rgb[f.ids == 0] == [153, 153, 153]).all()
+    assert (f.intensity[f.ids >= 0] == 0).all()
+    assert f.stages == ("raster_ids",)
+
+
+def test_render_cli_with_size_and_shading(tmp_path, demo):
+    from test_seed_numbers import _toml
+    scene = tmp_path / "s.toml"
+    scene.write_text(_toml(demo.to_dict()))
+    out = tmp_path / "o.png"
+    r = run_cli("render", str(scene), "-o", str(out), "--shading", "exact", "--size", "64x48")
+    assert r.returncode == 0, r.stderr
+    assert np.asarray(Image.open(out)).shape == (48, 64, 3)
+    r = run_cli("render", str(scene), "-o", str(tmp_path / "no" / "dir.png"))
+    assert r.returncode == 1 and "cannot write" in r.stderr and "Traceback" not in r.stderr

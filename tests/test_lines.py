@@ -1,0 +1,122 @@
+"""The clipped line kernel: Bresenham's pixels, safe and cheap for far-away endpoints."""
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+from rasterjit.kernels import draw_lines
+
+WHITE = np.array([[255, 255, 255]], dtype=np.uint8)
+
+
+def _draw(H, W, segs, colors=None):
+    img = np.zeros((H, W, 3), dtype=np.uint8)
+    segs = np.asarray(segs, dtype=np.float64).reshape(-1, 4)
+    colors = np.repeat(WHITE, len(segs), axis=0) if colors is None else colors
+    draw_lines(img, segs[:, 0].copy(), segs[:, 1].copy(), segs[:, 2].copy(), segs[:, 3].copy(), colors)
+    return img[:, :, 0] > 0
+
+
+def _bresenham(x0, y0, x1, y1):
+    """Textbook integer Bresenham (all octants) between pixel indices."""
+    pts = []
+    dx, dy = abs(x1 - x0), -abs(y1 - y0)
+    sx, sy = (1 if x0 < x1 else -1), (1 if y0 < y1 else -1)
+    err = dx + dy
+    while True:
+        pts.append((x0, y0))
+        if x0 == x1 and y0 == y1:
+            return pts
+        e2 = 2 * err
+        if e2 >= dy:
+            err += dy
+            x0 += sx
+        if e2 <= dx:
+            err += dx
+            y0 += sy
+
+
+def _is_tie(x0, y0, x1, y1, px, py):
+    """True when the exact line passes half-way between two pixels at this major coordinate."""
+    if abs(x1 - x0) >= abs(y1 - y0):
+        y = y0 + (px - x0) * (y1 - y0) / (x1 - x0) if x1 != x0 else y0
+        return abs((y - np.floor(y)) - 0.5) < 1e-9
+    x = x0 + (py - y0) * (x1 - x0) / (y1 - y0)
+    return abs((x - np.floor(x)) - 0.5) < 1e-9
+
+
+def test_integer_endpoints_give_bresenhams_pixels():
+    rng = np.random.default_rng(7)
+    for _ in range(300):
+        x0, y0, x1, y1 = (int(v) for v in rng.integers(0, 40, size=4))
+        got = _draw(40, 40, [x0 + 0.5, y0 + 0.5, x1 + 0.5, y1 + 0.5])
+        want = np.zeros((40, 40), bool)
+        for px, py in _bresenham(x0, y0, x1, y1):
+            want[py, px] = True
+        diff = np.argwhere(got != want)
+        # Bresenham's tie-break is one of two equally good choices; only ties may differ
+        assert all(_is_tie(x0, y0, x1, y1, px, py) for py, px in diff), (x0, y0, x1, y1)
+        assert got.sum() == want.sum()
+
+
+def test_horizontal_vertical_and_single_pixel():
+    img = _draw(10, 12, [[0.5, 3.5, 11.5, 3.5], [5.5, 0.2, 5.5, 9.9], [2.5, 8.5, 2.5, 8.5]])
+    assert img[3].all() and img[:, 5].all() and img[8, 2]
+    assert img.sum() == 12 + 10 - 1 + 1
+
+
+def test_far_endpoints_are_clipped_to_the_same_pixels():
+    rng = np.random.default_rng(3)
+    H, W = 48, 64
+    for _ in range(200):
+        a = rng.uniform([-10, -10], [W + 10, H + 10])
+        b = rng.uniform([-10, -10], [W + 10, H + 10])
+        d = b - a
+        far = np.concatenate([a - 1e9 * d, b + 1e9 * d])
+        near_img = _draw(H, W, [*(a - 1e3 * d), *(b + 1e3 * d)])
+        far_img = _draw(H, W, far)
+        mism = np.argwhere(near_img != far_img)
+        for py, px in mism:
+            # only pixels where the exact line is within 1e-6 px of a rounding tie may differ
+            major_x = abs(d[0]) >= abs(d[1])
+            t = (px + 0.5 - a[0]) / d[0] if major_x else (py + 0.5 - a[1]) / d[1]
+            minor = a[1] + t * d[1] - 0.5 if major_x else a[0] + t * d[0] - 0.5
+            assert abs(minor - np.floor(minor) - 0.5) < 1e-6
+
+
+def test_endpoints_at_1e12_draw_only_on_screen():
+    img = _draw(30, 40, [[-1e12, 15.5, 1e12, 15.5], [-1e12, -1e12, 1e12, 1e12],
+                         [20.5, -1e12, 20.5, 1e12], [1e12, 1e12, 2e12, 2e12],
+                         [-1e12, 1e12, -1e12 + 1, 1e12]])
+    assert img[15].all() and img[:, 20].all()
+    diag = [(k, k) for k in range(30)]
+    assert all(img[r, c] for r, c in diag)
+    assert img.sum() == 40 + 30 + 30 - 3
+
+
+def test_non_finite_endpoints_are_skipped():
+    img = _draw(10, 10, [[np.nan, 1, 5, 5], [0.5, 0.5, np.inf, 3], [1.5, 1.5, 8.5, 1.5]])
+    assert img.sum() == 8
+
+
+def test_a_thousand_far_lines_finish_quickly():
+    # a kernel that walked the off-screen part of 1e12-long lines would never finish:
+    # the subprocess timeout turns that into a failure instead of a hang
+    code = textwrap.dedent("""
+        import numpy as np
+        from rasterjit.kernels import draw_lines
+        rng = np.random.default_rng(0)
+        n = 1000
+        cx, cy = rng.uniform(0, 1920, n), rng.uniform(0, 1080, n)
+        ang = rng.uniform(0, 2 * np.pi, n)
+        dx, dy = 1e12 * np.cos(ang), 1e12 * np.sin(ang)
+        x0, y0, x1, y1 = cx - dx, cy - dy, cx + dx, cy + dy
+        img = np.zeros((1080, 1920, 3), np.uint8)
+        draw_lines(img, x0, y0, x1, y1, np.full((n, 3), 255, np.uint8))
+        print(int((img[:, :, 0] > 0).sum()))
+    """)
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert int(r.stdout) > 1000 * 500  # each crosses the screen: hundreds of pixels a line
