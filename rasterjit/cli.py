@@ -24,10 +24,16 @@ class CliError(Exception):
         self.code = code
 
 
-def _render_to_png(scene: Scene, out: str, shading: str) -> None:
+def _render_options(args: argparse.Namespace) -> dict:
+    return dict(shading=args.shading, precision=args.precision, samples=args.samples,
+                lines=args.lines, shadows=args.shadows, threads=args.threads)
+
+
+def _render_to_png(scene: Scene, out: str, options: dict) -> None:
     from .render import render
 
-    frame = render(scene, shading=shading)
+    frame = render(scene, **options)
+    shading = options["shading"]
     try:
         frame.save(out)
     except OSError as e:
@@ -46,12 +52,12 @@ def cmd_demo(args: argparse.Namespace) -> int:
     scene = demo_scene()
     if args.size:
         scene = scene.with_size(*parse_size(args.size))
-    _render_to_png(scene, args.output, args.shading)
+    _render_to_png(scene, args.output, _render_options(args))
     return EXIT_OK
 
 
 def cmd_render(args: argparse.Namespace) -> int:
-    _render_to_png(_scene_arg(args.scene, args.size), args.output, args.shading)
+    _render_to_png(_scene_arg(args.scene, args.size), args.output, _render_options(args))
     return EXIT_OK
 
 
@@ -64,9 +70,22 @@ def cmd_info(args: argparse.Namespace) -> int:
 
 
 def _add_shading(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--shading", choices=("bilinear", "exact"), default="bilinear",
-                   help="bilinear: the seed's corner values interpolated across each face "
-                        "(default); exact: the diffuse formula at every pixel")
+    p.add_argument("--shading", choices=("flat", "bilinear", "perspective", "exact"),
+                   default="bilinear",
+                   help="flat: one value per face; bilinear: the seed's corner values "
+                        "interpolated across each face (default); perspective: the same, "
+                        "perspective-correct; exact: the diffuse formula at every pixel")
+    p.add_argument("--precision", choices=("float32", "float64"), default="float64",
+                   help="arithmetic of the kernels (default float64)")
+    p.add_argument("--samples", type=int, choices=(1, 4, 16), default=1,
+                   help="samples a pixel: 4 or 16 anti-alias polygon edges (default 1)")
+    p.add_argument("--lines", choices=("bresenham", "wu"), default="bresenham",
+                   help="line drawing: bresenham (default) or wu (anti-aliased)")
+    p.add_argument("--shadows", choices=("polygon", "exact"), default="polygon",
+                   help="polygon: the seed's shadow polygon on the ground (default); exact: a "
+                        "shadow ray from every pixel, cubes shadow each other too")
+    p.add_argument("--threads", type=int, default=None,
+                   help="Numba threads for the parallel kernels (default: all)")
     p.add_argument("--size", metavar="WxH", help="screen size in pixels, e.g. 640x480 "
                    "(overrides [screen] width and height)")
 

@@ -39,6 +39,8 @@ class Polygons:
     plane: np.ndarray       # (n, 3) 1/z_v = A u + B v + C (normalised units)
     poly_id: np.ndarray     # (n,) value for Frame.ids: 0 ground, k cube
     vI: np.ndarray          # (nv, 3) diffuse value at each vertex (normalised units)
+    viz: np.ndarray         # (nv,) 1/z_v at each vertex
+    value: np.ndarray       # (n, 3) diffuse value at the face's centre (flat shading)
     normal: np.ndarray      # (n, 3) outward world normal
     refl: np.ndarray        # (n, 3) reflectivity K
 
@@ -75,6 +77,8 @@ class FrameGeometry:
     lines: Segments
     eye: np.ndarray     # normalised
     light: np.ndarray | None  # normalised
+    box_lo: np.ndarray  # (n_cubes, 3) cube minimum corners, normalised
+    box_hi: np.ndarray  # (n_cubes, 3) cube maximum corners, normalised
     ray0: np.ndarray    # world direction of the ray through (u, v): ray0 + ray_u u + ray_v v
     ray_u: np.ndarray
     ray_v: np.ndarray
@@ -196,9 +200,13 @@ class _PolygonBuilder:
         self.refl: list[np.ndarray] = []
         self.anchor: list[np.ndarray] = []
         self.ids: list[int] = []
+        self.viz: list[np.ndarray] = []
+        self.value: list[np.ndarray] = []
 
-    def add(self, pw: np.ndarray, normal, refl, poly_id: int, vI: np.ndarray | None = None) -> None:
-        """Add the world polygon pw (n, 3) (already known to face the camera)."""
+    def add(self, pw: np.ndarray, normal, refl, poly_id: int, vI: np.ndarray | None = None,
+            value=None) -> None:
+        """Add the world polygon pw (n, 3) (already known to face the camera), with optional
+        diffuse values at its vertices (vI) or one for the whole face (value)."""
         pv = self.cam.viewer(pw)
         attrs = vI if vI is not None else np.zeros((len(pw), 3))
         if pv[:, 2].min() < self.near:
@@ -214,6 +222,8 @@ class _PolygonBuilder:
         self.refl.append(np.asarray(refl, dtype=np.float64))
         self.anchor.append(pw[0])
         self.ids.append(poly_id)
+        self.viz.append(1.0 / pv[:, 2])
+        self.value.append(np.zeros(3) if value is None else np.asarray(value, dtype=np.float64))
 
     def pack(self) -> Polygons:
         n = len(self.ids)
@@ -230,14 +240,24 @@ class _PolygonBuilder:
             r0=r0, r1=r1, plane=np.ascontiguousarray(plane),
             poly_id=np.array(self.ids, dtype=np.int64),
             vI=np.concatenate(self.vI) if n else np.empty((0, 3)),
+            viz=np.concatenate(self.viz) if n else np.empty(0),
+            value=np.array(self.value).reshape(n, 3),
             normal=normal, refl=np.array(self.refl).reshape(n, 3))
 
 
-def _faces(scene: Scene, cam: Camera, near: float, unit: float, corner_light: bool) -> Polygons:
-    """Visible cube faces (nearest cube first) and the ground, with the diffuse value at the
-    corners when the shading interpolates them."""
+def _faces(scene: Scene, cam: Camera, near: float, unit: float, shading: str) -> Polygons:
+    """Visible cube faces (nearest cube first) and the ground, with the diffuse values the
+    shading needs: at the corners (bilinear, perspective) or at the centre (flat)."""
     b = _PolygonBuilder(cam, near)
     Ps = None if scene.light is None else np.asarray(scene.light.position) / unit
+    corners = Ps is not None and shading in ("bilinear", "perspective")
+    centre = Ps is not None and shading == "flat"
+
+    def values(pw, n, K):
+        vI = pl.diffuse(pw, n, K, Ps) if corners else None
+        value = pl.diffuse(pw.mean(axis=0)[None], n, K, Ps)[0] if centre else None
+        return vI, value
+
     boxes = [pl.cube_box(c, unit) for c in scene.cubes]
     order = np.argsort([pl.box_distance(lo, hi, cam.eye) for lo, hi in boxes], kind="stable")
     for k in order:
@@ -249,13 +269,11 @@ def _faces(scene: Scene, cam: Camera, near: float, unit: float, corner_light: bo
             n = pl.FACE_NORMALS[f]
             if float(n @ (cam.eye - pw[0])) <= 0.0:
                 continue  # back face
-            vI = pl.diffuse(pw, n, K, Ps) if (corner_light and Ps is not None) else None
-            b.add(pw, n, K, int(k) + 1, vI)
+            b.add(pw, n, K, int(k) + 1, *values(pw, n, K))
     g = scene.ground
     if g is not None and cam.eye[2] > 0:
         pw = pl.ground_corners(g) / unit
-        vI = pl.diffuse(pw, pl.GROUND_NORMAL, g.reflectivity, Ps) if (corner_light and Ps is not None) else None
-        b.add(pw, pl.GROUND_NORMAL, g.reflectivity, 0, vI)
+        b.add(pw, pl.GROUND_NORMAL, g.reflectivity, 0, *values(pw, pl.GROUND_NORMAL, g.reflectivity))
     return b.pack()
 
 
@@ -313,28 +331,39 @@ def _segments(scene: Scene, cam: Camera, near: float, unit: float) -> Segments:
     return Segments(f(xs0), f(ys0), f(xs1), f(ys1), np.array(cols, dtype=np.uint8).reshape(-1, 3))
 
 
-def setup_camera(scene: Scene) -> tuple[Camera, float, float]:
+def setup_camera(scene: Scene, size: tuple[int, int] | None = None,
+                 scale: float | None = None) -> tuple[Camera, float, float]:
     """The camera of `scene` with its screen scale (given, or fitted), the length unit and
-    the near plane (normalised units)."""
+    the near plane (normalised units); size and scale override the scene's screen."""
     unit = pl.length_unit(scene)
     cam = Camera(scene, unit)
+    if size is not None:
+        cam.W, cam.H = size
     near = near_plane(scene, cam, unit)
-    if scene.screen.scale is not None:
+    if scale is not None:
+        cam.scale = scale
+    elif scene.screen.scale is not None:
         cam.scale = scene.screen.scale
     else:
         cam.scale = fit_scale(cam.viewer(_fit_points(scene, unit)), cam, near)
     return cam, unit, near
 
 
-def build(scene: Scene, corner_light: bool = True) -> FrameGeometry:
-    """All screen-space primitives of `scene`; corner_light: compute the diffuse values at
-    the polygon vertices (bilinear shading needs them, exact shading does not)."""
-    cam, unit, near = setup_camera(scene)
+def build(scene: Scene, shading: str = "bilinear", size: tuple[int, int] | None = None,
+          scale: float | None = None, with_lines: bool = True) -> FrameGeometry:
+    """All screen-space primitives of `scene`, with the diffuse values `shading` needs
+    (see _faces); size and scale override the screen (supersampling renders the same view
+    on a finer grid)."""
+    cam, unit, near = setup_camera(scene, size, scale)
     ray0, ray_u, ray_v = cam.pixel_rays()
+    boxes = [pl.cube_box(c, unit) for c in scene.cubes]
+    empty = Segments(*(np.empty(0),) * 4, np.empty((0, 3), np.uint8))
     return FrameGeometry(
         width=cam.W, height=cam.H, scale=cam.scale, unit=unit, near=near, T=cam.T_world,
-        faces=_faces(scene, cam, near, unit, corner_light),
+        faces=_faces(scene, cam, near, unit, shading),
         shadows=_shadows(scene, cam, near, unit),
-        lines=_segments(scene, cam, near, unit),
+        lines=_segments(scene, cam, near, unit) if with_lines else empty,
         eye=cam.eye, light=None if scene.light is None else np.asarray(scene.light.position) / unit,
+        box_lo=np.array([b[0] for b in boxes]).reshape(-1, 3),
+        box_hi=np.array([b[1] for b in boxes]).reshape(-1, 3),
         ray0=ray0, ray_u=ray_u, ray_v=ray_v)

@@ -1,79 +1,189 @@
-"""render(scene): the orchestrator.  It builds the host geometry and runs only the kernel
-stages the scene needs: no light, no diffuse or shadow stage; no ground, no shadow fill; no
-lines, no line kernel."""
+"""render(scene): the orchestrator.
+
+It builds the host geometry and runs only the kernel stages the scene needs: no light, no
+diffuse or shadow stage; no ground, no shadow fill; no lines, no line kernel; one sample a
+pixel, no supersampling pass.  Kernels that are not run are never compiled.
+"""
 from __future__ import annotations
 
+import contextlib
+import math
+from dataclasses import dataclass
+
+import numba
 import numpy as np
 
 from . import geometry, kernels
 from .frame import Frame
 from .scene import Scene, SceneError
 
-SHADINGS = ("bilinear", "exact")
+SHADINGS = ("flat", "bilinear", "perspective", "exact")
+PRECISIONS = {"float32": np.float32, "float64": np.float64}
+SAMPLES = (1, 4, 16)
+LINES = ("bresenham", "wu")
+SHADOWS = ("polygon", "exact")
+#: The most samples (pixels x samples a pixel) one frame may hold in memory.
+MAX_SAMPLES = 1 << 27
+#: The accuracy reference: every choice at its most accurate.
+REFERENCE = dict(shading="exact", precision="float64", samples=16, lines="wu", shadows="exact")
 
 
-def render(scene: Scene, shading: str = "bilinear") -> Frame:
+@dataclass
+class _Surfaces:
+    """The per-sample buffers of one rasterization pass."""
+
+    ids: np.ndarray
+    inv_z: np.ndarray
+    intensity: np.ndarray
+    shadow: np.ndarray
+
+
+def _check(name: str, value, allowed) -> None:
+    if value not in allowed:
+        raise SceneError(f"{name} must be one of {', '.join(map(str, allowed))}, got {value!r}")
+
+
+@contextlib.contextmanager
+def _threads(threads: int | None):
+    """Run with `threads` Numba threads (at most NUMBA_NUM_THREADS), then restore."""
+    if threads is None:
+        yield
+        return
+    top = numba.config.NUMBA_NUM_THREADS
+    if isinstance(threads, bool) or not isinstance(threads, int) or not 1 <= threads <= top:
+        raise SceneError(f"threads must be a whole number from 1 to {top} (NUMBA_NUM_THREADS), "
+                         f"got {threads!r}")
+    before = numba.get_num_threads()
+    numba.set_num_threads(threads)
+    try:
+        yield
+    finally:
+        numba.set_num_threads(before)
+
+
+def render(scene: Scene, shading: str = "bilinear", *, precision: str = "float64",
+           samples: int = 1, lines: str = "bresenham", shadows: str = "polygon",
+           threads: int | None = None) -> Frame:
     """Render `scene` into a :class:`Frame`.
 
-    shading: ``"bilinear"`` (the seed's method: the diffuse value at the corners of every
-    visible face, interpolated across it on the screen) or ``"exact"`` (the diffuse value
-    evaluated at the surface point under every pixel centre)."""
+    - shading: ``"flat"`` (one diffuse value per face, at its centre), ``"bilinear"`` (the
+      seed's method: the values at the corners of every visible face interpolated across it
+      on the screen), ``"perspective"`` (the corner values interpolated perspective-correctly)
+      or ``"exact"`` (seed eq. 3 at the surface point under every pixel centre).
+    - precision: ``"float32"`` or ``"float64"`` for everything the kernels compute.
+    - samples: 1, 4 or 16 samples a pixel; more anti-alias the polygon edges of ``rgb``
+      (``intensity``, ``ids``, ``depth`` and ``shadow`` stay the pixel-centre values).
+    - lines: ``"bresenham"`` or ``"wu"`` (anti-aliased).
+    - shadows: ``"polygon"`` (the seed's: the shadow polygon filled on the ground) or
+      ``"exact"`` (a shadow ray from every lit pixel, so cubes also shadow each other).
+    - threads: Numba threads for the parallel kernels (default: all).
+    """
     if not isinstance(scene, Scene):
         raise SceneError(f"render() needs a Scene, got {type(scene).__name__}")
-    if shading not in SHADINGS:
-        raise SceneError(f"shading must be one of {', '.join(SHADINGS)}, got {shading!r}")
-    lit = scene.light is not None
-    g = geometry.build(scene, corner_light=lit and shading == "bilinear")
-    H, W = g.height, g.width
-    ids = np.full((H, W), -1, dtype=np.int64)
-    inv_z = np.zeros((H, W), dtype=np.float64)
-    intensity = np.full((H, W, 3), np.nan, dtype=np.float64)
-    shadow = np.zeros((H, W), dtype=np.bool_)
+    _check("shading", shading, SHADINGS)
+    _check("precision", precision, tuple(PRECISIONS))
+    _check("samples", samples, SAMPLES)
+    _check("lines", lines, LINES)
+    _check("shadows", shadows, SHADOWS)
+    W, H = scene.screen.width, scene.screen.height
+    if W * H * samples > MAX_SAMPLES:
+        raise SceneError(f"samples={samples} at {W} x {H} needs {W * H * samples:,} samples; "
+                         f"at most {MAX_SAMPLES:,} fit in memory")
+    ft = PRECISIONS[precision]
     stages: list[str] = []
-    f = g.faces
-    if len(f):
-        if not lit:
-            kernels.raster_ids(ids, inv_z, f.vx, f.vy, f.start, f.r0, f.r1, f.plane, f.poly_id)
-            intensity[ids >= 0] = 0.0
-            stages.append("raster_ids")
-        elif shading == "bilinear":
-            kernels.raster_gouraud(ids, inv_z, intensity, f.vx, f.vy, f.vI, f.start, f.r0, f.r1,
-                                   f.plane, f.poly_id)
-            stages.append("raster_gouraud")
+    with _threads(threads):
+        g = geometry.build(scene, shading)
+        centre = _rasterize(scene, g, shading, shadows, ft, stages)
+        rgb = np.zeros((H, W, 3), dtype=np.uint8)
+        if samples == 1:
+            i_range = _post(scene, g, centre, rgb, ft, stages)
         else:
-            kernels.raster_exact(ids, inv_z, intensity, f.vx, f.vy, f.start, f.r0, f.r1, f.plane,
-                                 f.poly_id, f.normal, f.refl, g.eye, g.light, g.ray0, g.ray_u, g.ray_v)
-            stages.append("raster_exact")
-    s = g.shadows
-    if s is not None and len(s) and (ids == 0).any():
-        kernels.fill_shadow(ids, intensity, shadow, s.vx, s.vy, s.start, s.r0, s.r1)
-        stages.append("fill_shadow")
-    rgb = np.zeros((H, W, 3), dtype=np.uint8)
-    i_range = (np.nan, np.nan)
-    surface = ids >= 0
-    if lit and len(f):
-        lo, hi = kernels.intensity_range(intensity, ids)
-        i_range = (float(lo) / g.unit**2, float(hi) / g.unit**2)
-        kernels.to_levels(intensity, ids, lo, hi, float(scene.screen.floor), rgb)
-        stages.append("post")
-    elif len(f):
-        colors = np.round(255.0 * np.vstack([f.refl, [[0, 0, 0]]])).astype(np.uint8)
-        idx = _poly_index_per_id(f.poly_id, len(scene.cubes))
-        rgb[surface] = colors[idx[ids[surface]]]
-    if len(g.lines):
-        l = g.lines
-        kernels.draw_lines(rgb, l.x0, l.y0, l.x1, l.y1, l.colors)
-        stages.append("draw_lines")
-    if lit:
-        intensity *= 1.0 / g.unit**2
+            n = math.isqrt(samples)
+            gs = geometry.build(scene, shading, size=(n * W, n * H), scale=n * g.scale,
+                                with_lines=False)
+            fine = _rasterize(scene, gs, shading, shadows, ft, stages)
+            fine_rgb = np.zeros((n * H, n * W, 3), dtype=np.uint8)
+            i_range = _post(scene, gs, fine, fine_rgb, ft, stages)
+            kernels.resolve(fine_rgb, n, rgb)
+            stages.append("resolve")
+        if len(g.lines):
+            ln = g.lines
+            draw = kernels.draw_lines_wu if lines == "wu" else kernels.draw_lines
+            draw(rgb, ln.x0, ln.y0, ln.x1, ln.y1, ln.colors)
+            stages.append("draw_lines_wu" if lines == "wu" else "draw_lines")
+    intensity = centre.intensity.astype(np.float64)
+    if scene.light is not None:
+        intensity *= 1.0 / g.unit ** 2
+    surface = centre.ids >= 0
     depth = np.full((H, W), np.inf)
-    np.divide(g.unit, inv_z, out=depth, where=surface)
-    return Frame(rgb=rgb, intensity=intensity, ids=ids, depth=depth, shadow=shadow, scale=g.scale,
-                 intensity_range=i_range, shading=shading, stages=tuple(stages))
+    np.divide(g.unit, centre.inv_z, out=depth, where=surface)
+    return Frame(rgb=rgb, intensity=intensity, ids=centre.ids, depth=depth, shadow=centre.shadow,
+                 scale=g.scale, intensity_range=i_range, shading=shading,
+                 stages=tuple(dict.fromkeys(stages)))
 
 
-def _poly_index_per_id(poly_id: np.ndarray, n_cubes: int) -> np.ndarray:
-    """For unshaded frames: a polygon index for each id value (any face of it)."""
-    idx = np.full(n_cubes + 1, len(poly_id), dtype=np.int64)
-    idx[poly_id] = np.arange(len(poly_id))
-    return idx
+def _cast(ft, *arrays):
+    return tuple(np.ascontiguousarray(a, dtype=ft) for a in arrays)
+
+
+def _rasterize(scene: Scene, g: geometry.FrameGeometry, shading: str, shadows: str, ft,
+               stages: list[str]) -> _Surfaces:
+    """Visibility and diffuse shading of every surface, then the shadows."""
+    H, W = g.height, g.width
+    s = _Surfaces(ids=np.full((H, W), -1, dtype=np.int64), inv_z=np.zeros((H, W), dtype=ft),
+                  intensity=np.full((H, W, 3), np.nan, dtype=ft),
+                  shadow=np.zeros((H, W), dtype=np.bool_))
+    f = g.faces
+    if not len(f):
+        return s
+    vx, vy, plane = _cast(ft, f.vx, f.vy, f.plane)
+    common = (vx, vy, f.start, f.r0, f.r1, plane, f.poly_id)
+    if scene.light is None:
+        kernels.raster_ids(s.ids, s.inv_z, *common, ft)
+        s.intensity[s.ids >= 0] = 0
+        stages.append("raster_ids")
+        return s
+    if shading == "flat":
+        kernels.raster_flat(s.ids, s.inv_z, s.intensity, *common, *_cast(ft, f.value), ft)
+    elif shading in ("bilinear", "perspective"):
+        persp = shading == "perspective"
+        vI = f.vI * f.viz[:, None] if persp else f.vI
+        kernels.raster_gouraud(s.ids, s.inv_z, s.intensity, vx, vy, *_cast(ft, vI), f.start, f.r0,
+                               f.r1, plane, f.poly_id, persp, ft)
+    else:
+        kernels.raster_exact(s.ids, s.inv_z, s.intensity, *common,
+                             *_cast(ft, f.normal, f.refl, g.eye, g.light, g.ray0, g.ray_u, g.ray_v), ft)
+    stages.append({"flat": "raster_flat", "exact": "raster_exact"}.get(shading, "raster_gouraud"))
+    if shadows == "exact":
+        if len(scene.cubes):
+            eps = ft(1e-9 if ft is np.float64 else 1e-4)
+            kernels.shadow_rays(s.ids, s.inv_z, s.intensity, s.shadow,
+                                *_cast(ft, g.eye, g.light, g.ray0, g.ray_u, g.ray_v, g.box_lo, g.box_hi),
+                                eps, ft)
+            stages.append("shadow_rays")
+    elif g.shadows is not None and len(g.shadows) and (s.ids == 0).any():
+        sh = g.shadows
+        kernels.fill_shadow(s.ids, s.intensity, s.shadow, *_cast(ft, sh.vx, sh.vy), sh.start, sh.r0,
+                            sh.r1, ft)
+        stages.append("fill_shadow")
+    return s
+
+
+def _post(scene: Scene, g: geometry.FrameGeometry, s: _Surfaces, rgb: np.ndarray, ft,
+          stages: list[str]) -> tuple[float, float]:
+    """The seed's post-processing into rgb (or the unshaded colours without a light);
+    returns the raw (I_min, I_max) it mapped to (floor, 255)."""
+    f = g.faces
+    if not len(f):
+        return (math.nan, math.nan)
+    surface = s.ids >= 0
+    if scene.light is None:
+        colors = np.round(255.0 * np.vstack([f.refl, [[0, 0, 0]]])).astype(np.uint8)
+        idx = np.full(len(scene.cubes) + 1, len(f.poly_id), dtype=np.int64)
+        idx[f.poly_id] = np.arange(len(f.poly_id))
+        rgb[surface] = colors[idx[s.ids[surface]]]
+        return (math.nan, math.nan)
+    lo, hi = kernels.intensity_range(s.intensity, s.ids)
+    kernels.to_levels(s.intensity, s.ids, lo, hi, float(scene.screen.floor), rgb, ft)
+    stages.append("post")
+    return (float(lo) / g.unit ** 2, float(hi) / g.unit ** 2)

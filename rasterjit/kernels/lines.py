@@ -1,10 +1,14 @@
-"""Line drawing kernel (Numba only).
+"""Line drawing kernels (Numba only).
 
-Bresenham's line, generalised to sub-pixel endpoints: along the major axis every pixel
-centre from the first endpoint's pixel to the last's gets one pixel, at the minor
-coordinate rounded from the exact line (the pixels integer Bresenham picks for integer
-endpoints).  Each segment is first clipped analytically to the screen, so endpoints at
-+-1e12 cost only the pixels on the screen, and no pixel outside is ever written.
+``draw_lines``: Bresenham's line, generalised to sub-pixel endpoints: along the major axis
+every pixel centre from the first endpoint's pixel to the last's gets one pixel, at the
+minor coordinate rounded from the exact line (the pixels integer Bresenham picks for integer
+endpoints).  ``draw_lines_wu``: Xiaolin Wu's anti-aliased line: at every major-axis pixel
+the two pixels straddling the exact line share its coverage, blended over the image.
+
+Each segment is first clipped analytically to the screen (in floating point, before any
+conversion to an index), so endpoints at +-1e12 cost only the pixels on the screen, and no
+pixel outside is ever written.
 """
 import math
 
@@ -14,48 +18,64 @@ from ._config import CACHE
 
 
 @njit(cache=CACHE, inline="always")
-def _axis_range(a0, a1, b0, b1, n_major, n_minor):
-    """Major-axis pixel range [lo, hi] of the segment whose minor coordinate stays on the
-    screen; coordinates are in pixel-index space (pixel centres at integers)."""
-    lo = math.floor(a0 + 0.5)
-    hi = math.floor(a1 + 0.5)
+def _clamp(x, lo, hi):
+    return min(max(x, lo), hi)
+
+
+@njit(cache=CACHE, inline="always")
+def _axis_range(a0, a1, b0, b1, n_major, n_minor, margin):
+    """Major-axis pixel range [lo, hi] of the segment a0 <= a1 whose minor coordinate is
+    within `margin` pixels of the screen; pixel-index space (pixel centres at integers)."""
+    lo = math.floor(_clamp(a0, -2.0, n_major + 1.0) + 0.5)
+    hi = math.floor(_clamp(a1, -2.0, n_major + 1.0) + 0.5)
     lo = max(lo, 0.0)
     hi = min(hi, n_major - 1.0)
     if a1 != a0:
         m = (b1 - b0) / (a1 - a0)
         if m != 0.0:
-            ca = a0 + (-0.5 - b0) / m
-            cb = a0 + (n_minor - 0.5 - b0) / m
+            ca = a0 + (-0.5 - margin - b0) / m
+            cb = a0 + (n_minor - 0.5 + margin - b0) / m
             if ca > cb:
                 ca, cb = cb, ca
-            lo = max(lo, math.floor(ca))
-            hi = min(hi, math.ceil(cb))
+            lo = max(lo, math.floor(_clamp(ca, -2.0, n_major + 1.0)))
+            hi = min(hi, math.ceil(_clamp(cb, -2.0, n_major + 1.0)))
     return lo, hi
 
 
 @njit(cache=CACHE, inline="always")
-def _plot_major(rgb, a0, b0, a1, b1, n_major, n_minor, x_major, c0, c1, c2):
+def _put(rgb, k, j, x_major, c0, c1, c2):
+    if x_major:
+        rgb[j, k, 0] = c0
+        rgb[j, k, 1] = c1
+        rgb[j, k, 2] = c2
+    else:
+        rgb[k, j, 0] = c0
+        rgb[k, j, 1] = c1
+        rgb[k, j, 2] = c2
+
+
+@njit(cache=CACHE, inline="always")
+def _blend(rgb, k, j, x_major, c0, c1, c2, w):
+    r = j if x_major else k
+    c = k if x_major else j
+    for ch, col in ((0, c0), (1, c1), (2, c2)):
+        v = float(rgb[r, c, ch])
+        rgb[r, c, ch] = int(v + w * (float(col) - v) + 0.5)
+
+
+@njit(cache=CACHE, inline="always")
+def _segment(rgb, ax, ay, bx, by):
+    """Endpoints in pixel-index space, the major axis first: (a0, b0, a1, b1, n_major,
+    n_minor, x_major), with a0 <= a1."""
+    H, W = rgb.shape[0], rgb.shape[1]
+    x_major = abs(bx - ax) >= abs(by - ay)
+    if x_major:
+        a0, b0, a1, b1, nM, nm = ax, ay, bx, by, float(W), float(H)
+    else:
+        a0, b0, a1, b1, nM, nm = ay, ax, by, bx, float(H), float(W)
     if a1 < a0:
         a0, a1, b0, b1 = a1, a0, b1, b0
-    lo, hi = _axis_range(a0, a1, b0, b1, n_major, n_minor)
-    if lo > hi:
-        return
-    m = 0.0
-    if a1 != a0:
-        m = (b1 - b0) / (a1 - a0)
-    for k in range(int(lo), int(hi) + 1):
-        b = math.floor(b0 + (k - a0) * m + 0.5)
-        if b < 0.0 or b > n_minor - 1.0:
-            continue
-        j = int(b)
-        if x_major:
-            rgb[j, k, 0] = c0
-            rgb[j, k, 1] = c1
-            rgb[j, k, 2] = c2
-        else:
-            rgb[k, j, 0] = c0
-            rgb[k, j, 1] = c1
-            rgb[k, j, 2] = c2
+    return a0, b0, a1, b1, nM, nm, x_major
 
 
 @njit(cache=CACHE)
@@ -63,13 +83,50 @@ def draw_lines(rgb, x0, y0, x1, y1, colors):
     """Draw segments (x0, y0) -> (x1, y1) (screen pixels, centres at +0.5) into the
     (H, W, 3) uint8 image with colours (n, 3) uint8; later segments over earlier ones.
     Non-finite endpoints are skipped."""
-    H, W = rgb.shape[0], rgb.shape[1]
     for i in range(len(x0)):
         ax, ay, bx, by = x0[i] - 0.5, y0[i] - 0.5, x1[i] - 0.5, y1[i] - 0.5
         if not (math.isfinite(ax) and math.isfinite(ay) and math.isfinite(bx) and math.isfinite(by)):
             continue
+        a0, b0, a1, b1, nM, nm, x_major = _segment(rgb, ax, ay, bx, by)
+        lo, hi = _axis_range(a0, a1, b0, b1, nM, nm, 0.0)
+        if lo > hi:
+            continue
+        m = (b1 - b0) / (a1 - a0) if a1 != a0 else 0.0
         c0, c1, c2 = colors[i, 0], colors[i, 1], colors[i, 2]
-        if abs(bx - ax) >= abs(by - ay):
-            _plot_major(rgb, ax, ay, bx, by, float(W), float(H), True, c0, c1, c2)
-        else:
-            _plot_major(rgb, ay, ax, by, bx, float(H), float(W), False, c0, c1, c2)
+        for k in range(int(lo), int(hi) + 1):
+            b = math.floor(b0 + (k - a0) * m + 0.5)
+            if b < 0.0 or b > nm - 1.0:
+                continue
+            _put(rgb, k, int(b), x_major, c0, c1, c2)
+
+
+@njit(cache=CACHE)
+def draw_lines_wu(rgb, x0, y0, x1, y1, colors):
+    """Anti-aliased segments (Xiaolin Wu): at every major-axis pixel k the exact line's
+    minor coordinate b splits its coverage between pixels floor(b) and floor(b) + 1
+    (weights 1 - frac, frac), scaled at the two ends by the part of pixel k the segment
+    spans; each pixel is blended towards the colour by its weight."""
+    for i in range(len(x0)):
+        ax, ay, bx, by = x0[i] - 0.5, y0[i] - 0.5, x1[i] - 0.5, y1[i] - 0.5
+        if not (math.isfinite(ax) and math.isfinite(ay) and math.isfinite(bx) and math.isfinite(by)):
+            continue
+        a0, b0, a1, b1, nM, nm, x_major = _segment(rgb, ax, ay, bx, by)
+        lo, hi = _axis_range(a0, a1, b0, b1, nM, nm, 1.0)
+        if lo > hi:
+            continue
+        m = (b1 - b0) / (a1 - a0) if a1 != a0 else 0.0
+        c0, c1, c2 = colors[i, 0], colors[i, 1], colors[i, 2]
+        for k in range(int(lo), int(hi) + 1):
+            span = min(a1, k + 0.5) - max(a0, k - 0.5)
+            if a1 == a0:
+                span = 1.0
+            if span <= 0.0:
+                continue
+            span = min(span, 1.0)
+            b = b0 + (k - a0) * m
+            j = math.floor(b)
+            frac = b - j
+            if 0.0 <= j <= nm - 1.0:
+                _blend(rgb, k, int(j), x_major, c0, c1, c2, (1.0 - frac) * span)
+            if 0.0 <= j + 1.0 <= nm - 1.0:
+                _blend(rgb, k, int(j) + 1, x_major, c0, c1, c2, frac * span)

@@ -1,5 +1,6 @@
 """The seed's post-processing (April 20) as kernels: the frame's range of raw diffuse
-values [I_min, I_max] mapped linearly onto [floor, 255] (8 bits a primary)."""
+values [I_min, I_max] mapped linearly onto [floor, 255] (8 bits a primary); and the
+resolve of a supersampled picture (the mean of each pixel's samples)."""
 import math
 
 import numpy as np
@@ -32,20 +33,24 @@ def intensity_range(intensity, ids):
 
 
 @njit(parallel=PARALLEL, cache=CACHE)
-def to_levels(intensity, ids, i_min, i_max, floor, rgb):
-    """L = floor + (255 - floor)(I - I_min)/(I_max - I_min), rounded, on surface pixels.
-    A uniform frame (I_max = I_min) is at 255 when lit and at the floor when dark."""
+def to_levels(intensity, ids, i_min, i_max, floor, rgb, ft):
+    """L = floor + (255 - floor)(I - I_min)/(I_max - I_min), rounded, on surface pixels, in
+    precision ft.  A uniform frame (I_max = I_min) is at 255 when lit and at the floor when
+    dark."""
     H, W = ids.shape
-    span = i_max - i_min
-    gain = (255.0 - floor) / span if span > 0.0 else 0.0
-    flat = 255.0 if i_max > 0.0 else floor
+    zero = ft(0.0)
+    lo = ft(i_min)
+    span = ft(i_max) - lo
+    fl = ft(floor)
+    gain = (ft(255.0) - fl) / span if span > zero else zero
+    flat = ft(255.0) if i_max > 0.0 else fl
     for row in prange(H):
         for col in range(W):
             if ids[row, col] < 0:
                 continue
             for c in range(3):
-                if span > 0.0:
-                    L = floor + gain * (intensity[row, col, c] - i_min)
+                if span > zero:
+                    L = fl + gain * (intensity[row, col, c] - lo)
                 else:
                     L = flat
                 L = math.floor(L + 0.5)
@@ -54,3 +59,18 @@ def to_levels(intensity, ids, i_min, i_max, floor, rgb):
                 elif L > 255.0:
                     L = 255.0
                 rgb[row, col, c] = np.uint8(L)
+
+
+@njit(parallel=PARALLEL, cache=CACHE)
+def resolve(samples, n, rgb):
+    """rgb (H, W, 3) = the rounded mean of each pixel's n x n block of samples (nH, nW, 3)."""
+    H, W = rgb.shape[0], rgb.shape[1]
+    inv = 1.0 / (n * n)
+    for row in prange(H):
+        for col in range(W):
+            for c in range(3):
+                s = 0
+                for i in range(n):
+                    for j in range(n):
+                        s += samples[row * n + i, col * n + j, c]
+                rgb[row, col, c] = np.uint8(math.floor(s * inv + 0.5))

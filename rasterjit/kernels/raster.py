@@ -14,6 +14,9 @@ row range ``r0[f]:r1[f]`` it may cover (precomputed by the host and clipped to t
 Depth is 1/z_v, affine on the screen: ``plane[f] = (A, B, C)`` with 1/z = A u + B v + C;
 larger is nearer, the buffer starts at 0 (infinitely far).  Rows are independent, so the
 kernels run rows in parallel (prange) without races.
+
+Precision: the shading kernels take ``ft`` (``np.float32`` or ``np.float64``), the type all
+their arithmetic is done in; the float arrays they get are of that type.
 """
 import math
 
@@ -21,6 +24,9 @@ import numpy as np
 from numba import njit, prange
 
 from ._config import CACHE, PARALLEL
+
+#: Largest diffuse value a kernel writes (normalised units): a light on the surface itself.
+I_LIMIT = 1e30
 
 
 @njit(cache=CACHE, inline="always")
@@ -30,10 +36,10 @@ def row_span(vx, vy, s, e, yc):
     Returns (ok, xl, al, bl, tl, xr, ar, br, tr): the crossing x, the edge's top and bottom
     vertex indices and the fraction t along the edge from its top, for the left and right
     crossing; ok is False when the row misses the polygon."""
-    xl = np.inf
-    xr = -np.inf
+    xl = xr = vx[s]
+    found = False
     al = bl = ar = br = s
-    tl = tr = 0.0
+    tl = tr = yc - yc
     for i in range(s, e):
         j = i + 1
         if j == e:
@@ -46,32 +52,35 @@ def row_span(vx, vy, s, e, yc):
         if ay <= yc and yc < by:
             t = (yc - ay) / (by - ay)
             x = vx[a] + t * (vx[b] - vx[a])
-            if x < xl:
+            if not found or x < xl:
                 xl, al, bl, tl = x, a, b, t
-            if x > xr:
+            if not found or x > xr:
                 xr, ar, br, tr = x, a, b, t
-    return xl < xr, xl, al, bl, tl, xr, ar, br, tr
+            found = True
+    return found and xl < xr, xl, al, bl, tl, xr, ar, br, tr
 
 
 @njit(cache=CACHE, inline="always")
 def col_range(xl, xr, width):
-    """Columns c0:c1 whose centres c + 0.5 lie in [xl, xr), clipped to the screen."""
-    c0 = math.ceil(xl - 0.5)
-    c1 = math.ceil(xr - 0.5)
-    if c0 < 0.0:
-        c0 = 0.0
-    if c1 > width:
-        c1 = float(width)
-    return int(c0), int(c1)
+    """Columns c0:c1 whose centres c + 0.5 lie in [xl, xr), clipped to the screen (clamped
+    in floating point first, so coordinates of any size convert safely)."""
+    a = xl - 0.5
+    b = xr - 0.5
+    a = min(max(a, -1.0), width + 1.0)
+    b = min(max(b, -1.0), width + 1.0)
+    c0 = max(int(math.ceil(a)), 0)
+    c1 = min(int(math.ceil(b)), width)
+    return c0, c1
 
 
 @njit(parallel=PARALLEL, cache=CACHE)
-def raster_ids(ids, inv_z, vx, vy, start, r0, r1, plane, poly_id):
+def raster_ids(ids, inv_z, vx, vy, start, r0, r1, plane, poly_id, ft):
     """Visibility only: nearest polygon id and 1/z per pixel (scenes without a light)."""
     H, W = ids.shape
     n = len(poly_id)
+    half = ft(0.5)
     for row in prange(H):
-        yc = row + 0.5
+        yc = ft(row) + half
         for f in range(n):
             if row < r0[f] or row >= r1[f]:
                 continue
@@ -83,20 +92,56 @@ def raster_ids(ids, inv_z, vx, vy, start, r0, r1, plane, poly_id):
             B = plane[f, 1] * yc + plane[f, 2]
             pid = poly_id[f]
             for col in range(c0, c1):
-                iz = A * (col + 0.5) + B
+                iz = A * (ft(col) + half) + B
                 if iz > inv_z[row, col]:
                     inv_z[row, col] = iz
                     ids[row, col] = pid
 
 
 @njit(parallel=PARALLEL, cache=CACHE)
-def raster_gouraud(ids, inv_z, intensity, vx, vy, vI, start, r0, r1, plane, poly_id):
-    """Seed "Phase I" bilinear shading: the diffuse values vI (per vertex, 3 channels) are
-    interpolated along the edges to the row, then along the span (vertex -> edges -> spans)."""
+def raster_flat(ids, inv_z, intensity, vx, vy, start, r0, r1, plane, poly_id, value, ft):
+    """Flat shading: one diffuse value per polygon (value[f], computed at the face's centre)."""
     H, W = ids.shape
     n = len(poly_id)
+    half = ft(0.5)
     for row in prange(H):
-        yc = row + 0.5
+        yc = ft(row) + half
+        for f in range(n):
+            if row < r0[f] or row >= r1[f]:
+                continue
+            ok, xl, al, bl, tl, xr, ar, br, tr = row_span(vx, vy, start[f], start[f + 1], yc)
+            if not ok:
+                continue
+            c0, c1 = col_range(xl, xr, W)
+            A = plane[f, 0]
+            B = plane[f, 1] * yc + plane[f, 2]
+            pid = poly_id[f]
+            v0, v1, v2 = value[f, 0], value[f, 1], value[f, 2]
+            for col in range(c0, c1):
+                iz = A * (ft(col) + half) + B
+                if iz > inv_z[row, col]:
+                    inv_z[row, col] = iz
+                    ids[row, col] = pid
+                    intensity[row, col, 0] = v0
+                    intensity[row, col, 1] = v1
+                    intensity[row, col, 2] = v2
+
+
+@njit(parallel=PARALLEL, cache=CACHE)
+def raster_gouraud(ids, inv_z, intensity, vx, vy, vI, start, r0, r1, plane, poly_id,
+                   perspective, ft):
+    """Seed "Phase I" bilinear shading: the diffuse values vI (per vertex, 3 channels) are
+    interpolated along the edges to the row, then along the span (vertex -> edges -> spans).
+
+    perspective: vI holds I/z_v at the vertices instead, and the interpolated value is divided
+    by the pixel's 1/z_v: the corner values interpolated perspective-correctly (linearly on
+    the surface, not on the screen)."""
+    H, W = ids.shape
+    n = len(poly_id)
+    half = ft(0.5)
+    one = ft(1.0)
+    for row in prange(H):
+        yc = ft(row) + half
         for f in range(n):
             if row < r0[f] or row >= r1[f]:
                 continue
@@ -112,33 +157,39 @@ def raster_gouraud(ids, inv_z, intensity, vx, vy, vI, start, r0, r1, plane, poly
             d0 = vI[ar, 0] + tr * (vI[br, 0] - vI[ar, 0]) - l0
             d1 = vI[ar, 1] + tr * (vI[br, 1] - vI[ar, 1]) - l1
             d2 = vI[ar, 2] + tr * (vI[br, 2] - vI[ar, 2]) - l2
-            inv_w = 1.0 / (xr - xl)
+            inv_w = one / (xr - xl)
             A = plane[f, 0]
             B = plane[f, 1] * yc + plane[f, 2]
             pid = poly_id[f]
             for col in range(c0, c1):
-                xc = col + 0.5
+                xc = ft(col) + half
                 iz = A * xc + B
                 if iz > inv_z[row, col]:
                     inv_z[row, col] = iz
                     ids[row, col] = pid
                     t = (xc - xl) * inv_w
-                    intensity[row, col, 0] = l0 + t * d0
-                    intensity[row, col, 1] = l1 + t * d1
-                    intensity[row, col, 2] = l2 + t * d2
+                    t = min(max(t, ft(0.0)), one)
+                    s = one / iz if perspective else one
+                    intensity[row, col, 0] = (l0 + t * d0) * s
+                    intensity[row, col, 1] = (l1 + t * d1) * s
+                    intensity[row, col, 2] = (l2 + t * d2) * s
 
 
 @njit(parallel=PARALLEL, cache=CACHE)
 def raster_exact(ids, inv_z, intensity, vx, vy, start, r0, r1, plane, poly_id,
-                 normal, refl, eye, light, ray0, ray_u, ray_v):
+                 normal, refl, eye, light, ray0, ray_u, ray_v, ft):
     """Exact diffuse shading: at the surface point under every pixel centre,
     I_c = K_c cos(phi) / |r|^2 with r = P_s - P (seed eq. 3), 0 where the face turns away.
     The surface point is P = E + z_v (ray0 + ray_u u + ray_v v): the pixel's ray in world
     coordinates scaled by the depth from the polygon's plane."""
     H, W = ids.shape
     n = len(poly_id)
+    half = ft(0.5)
+    one = ft(1.0)
+    zero = ft(0.0)
+    limit = ft(I_LIMIT)
     for row in prange(H):
-        yc = row + 0.5
+        yc = ft(row) + half
         for f in range(n):
             if row < r0[f] or row >= r1[f]:
                 continue
@@ -155,35 +206,37 @@ def raster_exact(ids, inv_z, intensity, vx, vy, start, r0, r1, plane, poly_id,
             rz0 = ray0[2] + ray_v[2] * yc
             pid = poly_id[f]
             for col in range(c0, c1):
-                xc = col + 0.5
+                xc = ft(col) + half
                 iz = A * xc + B
                 if iz > inv_z[row, col]:
                     inv_z[row, col] = iz
                     ids[row, col] = pid
-                    z = 1.0 / iz
+                    z = one / iz
                     lx = light[0] - (eye[0] + z * (rx0 + ray_u[0] * xc))
                     ly = light[1] - (eye[1] + z * (ry0 + ray_u[1] * xc))
                     lz = light[2] - (eye[2] + z * (rz0 + ray_u[2] * xc))
                     nr = nx * lx + ny * ly + nz * lz
-                    g = 0.0
-                    if nr > 0.0:
+                    g = zero
+                    if nr > zero:
                         d2 = lx * lx + ly * ly + lz * lz
                         g = nr / (math.sqrt(d2) * d2)
-                        if not g < 1e300:
-                            g = 1e300
+                        if not g < limit:
+                            g = limit
                     intensity[row, col, 0] = k0 * g
                     intensity[row, col, 1] = k1 * g
                     intensity[row, col, 2] = k2 * g
 
 
 @njit(parallel=PARALLEL, cache=CACHE)
-def fill_shadow(ids, intensity, shadow, vx, vy, start, r0, r1):
+def fill_shadow(ids, intensity, shadow, vx, vy, start, r0, r1, ft):
     """Shadow polygons on the ground: visible ground pixels (id 0) inside a polygon receive
     no direct light (intensity 0) and are marked in the shadow mask."""
     H, W = ids.shape
     n = len(r0)
+    half = ft(0.5)
+    zero = ft(0.0)
     for row in prange(H):
-        yc = row + 0.5
+        yc = ft(row) + half
         for f in range(n):
             if row < r0[f] or row >= r1[f]:
                 continue
@@ -194,16 +247,78 @@ def fill_shadow(ids, intensity, shadow, vx, vy, start, r0, r1):
             for col in range(c0, c1):
                 if ids[row, col] == 0:
                     shadow[row, col] = True
-                    intensity[row, col, 0] = 0.0
-                    intensity[row, col, 1] = 0.0
-                    intensity[row, col, 2] = 0.0
+                    intensity[row, col, 0] = zero
+                    intensity[row, col, 1] = zero
+                    intensity[row, col, 2] = zero
+
+
+@njit(cache=CACHE, inline="always")
+def _segment_hits_box(px, py, pz, dx, dy, dz, lo, hi, k, t_min, t_max):
+    """Slab test: does P + t d, t_min < t < t_max, pass through box k?"""
+    t0 = t_min
+    t1 = t_max
+    for a in range(3):
+        p = px if a == 0 else (py if a == 1 else pz)
+        d = dx if a == 0 else (dy if a == 1 else dz)
+        if d == 0.0:
+            if p <= lo[k, a] or p >= hi[k, a]:
+                return False
+        else:
+            ta = (lo[k, a] - p) / d
+            tb = (hi[k, a] - p) / d
+            if ta > tb:
+                ta, tb = tb, ta
+            if ta > t0:
+                t0 = ta
+            if tb < t1:
+                t1 = tb
+            if t0 >= t1:
+                return False
+    return True
+
+
+@njit(parallel=PARALLEL, cache=CACHE)
+def shadow_rays(ids, inv_z, intensity, shadow, eye, light, ray0, ray_u, ray_v, lo, hi, eps, ft):
+    """Exact shadows: a shadow ray from the surface point under every lit pixel to the light;
+    a pixel whose ray passes through any cube's interior (other than its own, which is convex)
+    gets no direct light.  Cubes shadow the ground and each other."""
+    H, W = ids.shape
+    nb = lo.shape[0]
+    half = ft(0.5)
+    one = ft(1.0)
+    zero = ft(0.0)
+    t_max = one - eps
+    for row in prange(H):
+        yc = ft(row) + half
+        for col in range(W):
+            pid = ids[row, col]
+            if pid < 0:
+                continue
+            if not (intensity[row, col, 0] > zero or intensity[row, col, 1] > zero
+                    or intensity[row, col, 2] > zero):
+                continue
+            xc = ft(col) + half
+            z = one / inv_z[row, col]
+            px = eye[0] + z * (ray0[0] + ray_u[0] * xc + ray_v[0] * yc)
+            py = eye[1] + z * (ray0[1] + ray_u[1] * xc + ray_v[1] * yc)
+            pz = eye[2] + z * (ray0[2] + ray_u[2] * xc + ray_v[2] * yc)
+            dx, dy, dz = light[0] - px, light[1] - py, light[2] - pz
+            for k in range(nb):
+                if k + 1 == pid:
+                    continue
+                if _segment_hits_box(px, py, pz, dx, dy, dz, lo, hi, k, eps, t_max):
+                    shadow[row, col] = True
+                    intensity[row, col, 0] = zero
+                    intensity[row, col, 1] = zero
+                    intensity[row, col, 2] = zero
+                    break
 
 
 @njit(parallel=PARALLEL, cache=CACHE)
 def fill_flat(rgb, vx, vy, start, colors):
     """Flat-colour fill of convex polygons into an (H, W, 3) uint8 image, later polygons
     over earlier ones; the same fill rule as every kernel here.  Coordinates may be any
-    finite values: spans are clipped to the screen."""
+    finite float64 values: spans are clipped to the screen."""
     H, W = rgb.shape[0], rgb.shape[1]
     n = len(start) - 1
     r0 = np.empty(n, np.int64)
@@ -214,10 +329,7 @@ def fill_flat(rgb, vx, vy, start, colors):
         for i in range(start[f], start[f + 1]):
             lo = min(lo, vy[i])
             hi = max(hi, vy[i])
-        a = max(math.ceil(lo - 0.5), 0.0) if lo < np.inf else 0.0
-        b = min(math.ceil(hi - 0.5), float(H)) if hi > -np.inf else 0.0
-        r0[f] = int(min(a, float(H)))
-        r1[f] = int(max(b, 0.0))
+        r0[f], r1[f] = col_range(lo, hi, H)
     for row in prange(H):
         yc = row + 0.5
         for f in range(n):
