@@ -120,8 +120,35 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--size", metavar="WxH", help="screen size in pixels")
     p.set_defaults(func=cmd_info)
 
+    p = sub.add_parser("bench", help="run a benchmark from bench/ (tradeoff, peers)",
+                       description="Run a benchmark of the source checkout's bench/ folder; "
+                                   "arguments after the name go to the benchmark "
+                                   "(rasterjit bench tradeoff --help).")
+    p.add_argument("name", choices=BENCHES, help="tradeoff: speed against accuracy of every "
+                   "rendering choice; peers: against OpenCV, Pillow and Mesa llvmpipe")
+    p.add_argument("args", nargs=argparse.REMAINDER, help="arguments for the benchmark")
+    p.set_defaults(func=cmd_bench)
+
     _register_optional(sub)
     return parser
+
+
+BENCHES = ("tradeoff", "peers")
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    """Run bench/<name>.py's main() from the source checkout."""
+    import importlib.util
+
+    path = Path(__file__).resolve().parent.parent / "bench" / f"{args.name}.py"
+    if not path.exists():
+        raise CliError(f"rasterjit bench needs the source checkout's bench/ folder ({path} not found)",
+                       EXIT_USAGE)
+    spec = importlib.util.spec_from_file_location(f"rasterjit_bench_{args.name}", path)
+    module = importlib.util.module_from_spec(spec)
+    sys.path.insert(0, str(path.parent))
+    spec.loader.exec_module(module)
+    return int(module.main(args.args) or 0)
 
 
 def _register_optional(sub) -> None:
