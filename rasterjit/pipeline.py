@@ -233,29 +233,37 @@ def ground_shadow_polygon(lo, hi, Ps, square: np.ndarray) -> np.ndarray:
     if zs <= 0.0 or hi[2] <= 0.0:
         return np.empty((0, 2))
     lo = (lo[0], lo[1], max(lo[2], 0.0))
-    v = cube_vertices(lo, hi) - Ps
-    vlen = np.sqrt(np.sum(v * v, axis=1))
     poly = np.asarray(square, dtype=np.float64)
-    for i in range(8):
-        for j in range(i + 1, 8):
-            nrm = np.cross(v[i], v[j])
-            nl = math.sqrt(float(nrm @ nrm))
-            if nl <= 1e-12 * vlen[i] * vlen[j]:
-                continue
-            s = v @ nrm
-            tol = 1e-12 * nl * vlen
-            if np.all(s >= -tol):
-                pass
-            elif np.all(s <= tol):
-                nrm = -nrm
-            else:
-                continue
-            # facet half-space nrm . d >= 0 with d = (G_x - x_s, G_y - y_s, -z_s)
-            c = -nrm[0] * Ps[0] - nrm[1] * Ps[1] - nrm[2] * zs
-            poly = clip_polygon_halfplane(poly, nrm[:2], c)
-            if len(poly) < 3:
-                return np.empty((0, 2))
+    for nrm in cone_facets(cube_vertices(lo, hi) - Ps):
+        # facet half-space nrm . d >= 0 with d = (G_x - x_s, G_y - y_s, -z_s)
+        c = -nrm[0] * Ps[0] - nrm[1] * Ps[1] - nrm[2] * zs
+        poly = clip_polygon_halfplane(poly, nrm[:2], c)
+        if len(poly) < 3:
+            return np.empty((0, 2))
     return poly
+
+
+_PAIR_I, _PAIR_J = np.triu_indices(8, k=1)
+
+
+def cone_facets(v: np.ndarray) -> np.ndarray:
+    """Inward normals (k, 3) of the facets of the convex cone spanned by the vectors v (8, 3):
+    the planes through two of them with all the others on one side.  None for a cone that is
+    all of space (the apex inside the box)."""
+    vlen = np.sqrt(np.sum(v * v, axis=1))
+    nrm = np.cross(v[_PAIR_I], v[_PAIR_J])
+    nl = np.sqrt(np.sum(nrm * nrm, axis=1))
+    ok = nl > 1e-12 * vlen[_PAIR_I] * vlen[_PAIR_J]
+    s = v @ nrm.T
+    tol = 1e-12 * nl[None, :] * vlen[:, None]
+    pos = ok & np.all(s >= -tol, axis=0)
+    neg = ok & ~pos & np.all(s <= tol, axis=0)
+    facets = np.concatenate([nrm[pos], -nrm[neg]])
+    if len(facets) < 2:
+        return facets
+    unit = facets / np.sqrt(np.sum(facets * facets, axis=1))[:, None]
+    _, first = np.unique(np.round(unit, 9), axis=0, return_index=True)
+    return facets[np.sort(first)]
 
 
 # ---------------------------------------------------------------------------

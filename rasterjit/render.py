@@ -24,6 +24,9 @@ LINES = ("bresenham", "wu")
 SHADOWS = ("polygon", "exact")
 #: The most samples (pixels x samples a pixel) one frame may hold in memory.
 MAX_SAMPLES = 1 << 27
+#: Frames with fewer samples than this run their kernels on one thread unless `threads` is
+#: given: waking a second thread costs more than it saves on an LCD-sized frame.
+SMALL_FRAME = 1 << 16
 #: The accuracy reference: every choice at its most accurate.
 REFERENCE = dict(shading="exact", precision="float64", samples=16, lines="wu", shadows="exact")
 
@@ -76,7 +79,8 @@ def render(scene: Scene, shading: str = "bilinear", *, precision: str = "float64
     - lines: ``"bresenham"`` or ``"wu"`` (anti-aliased).
     - shadows: ``"polygon"`` (the seed's: the shadow polygon filled on the ground) or
       ``"exact"`` (a shadow ray from every lit pixel, so cubes also shadow each other).
-    - threads: Numba threads for the parallel kernels (default: all).
+    - threads: Numba threads for the parallel kernels (default: all of NUMBA_NUM_THREADS,
+      one for frames under SMALL_FRAME samples).
     """
     if not isinstance(scene, Scene):
         raise SceneError(f"render() needs a Scene, got {type(scene).__name__}")
@@ -91,6 +95,8 @@ def render(scene: Scene, shading: str = "bilinear", *, precision: str = "float64
                          f"at most {MAX_SAMPLES:,} fit in memory")
     ft = PRECISIONS[precision]
     stages: list[str] = []
+    if threads is None and W * H * samples < SMALL_FRAME:
+        threads = 1
     with _threads(threads):
         g = geometry.build(scene, shading)
         centre = _rasterize(scene, g, shading, shadows, ft, stages)
@@ -111,12 +117,14 @@ def render(scene: Scene, shading: str = "bilinear", *, precision: str = "float64
             draw = kernels.draw_lines_wu if lines == "wu" else kernels.draw_lines
             draw(rgb, ln.x0, ln.y0, ln.x1, ln.y1, ln.colors)
             stages.append("draw_lines_wu" if lines == "wu" else "draw_lines")
-    intensity = centre.intensity.astype(np.float64)
-    if scene.light is not None:
-        intensity *= 1.0 / g.unit ** 2
-    surface = centre.ids >= 0
-    depth = np.full((H, W), np.inf)
-    np.divide(g.unit, centre.inv_z, out=depth, where=surface)
+        if len(g.faces):
+            intensity = np.empty((H, W, 3))
+            depth = np.empty((H, W))
+            kernels.finish(centre.intensity, centre.inv_z, centre.ids, scene.light is not None,
+                           1.0 / g.unit ** 2, g.unit, intensity, depth)
+        else:  # nothing but lines (or nothing at all): no surface kernel runs
+            intensity = np.full((H, W, 3), np.nan)
+            depth = np.full((H, W), np.inf)
     return Frame(rgb=rgb, intensity=intensity, ids=centre.ids, depth=depth, shadow=centre.shadow,
                  scale=g.scale, intensity_range=i_range, shading=shading,
                  stages=tuple(dict.fromkeys(stages)))
@@ -131,7 +139,7 @@ def _rasterize(scene: Scene, g: geometry.FrameGeometry, shading: str, shadows: s
     """Visibility and diffuse shading of every surface, then the shadows."""
     H, W = g.height, g.width
     s = _Surfaces(ids=np.full((H, W), -1, dtype=np.int64), inv_z=np.zeros((H, W), dtype=ft),
-                  intensity=np.full((H, W, 3), np.nan, dtype=ft),
+                  intensity=np.empty((H, W, 3), dtype=ft),
                   shadow=np.zeros((H, W), dtype=np.bool_))
     f = g.faces
     if not len(f):
@@ -140,7 +148,6 @@ def _rasterize(scene: Scene, g: geometry.FrameGeometry, shading: str, shadows: s
     common = (vx, vy, f.start, f.r0, f.r1, plane, f.poly_id)
     if scene.light is None:
         kernels.raster_ids(s.ids, s.inv_z, *common, ft)
-        s.intensity[s.ids >= 0] = 0
         stages.append("raster_ids")
         return s
     if shading == "flat":

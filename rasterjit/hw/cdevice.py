@@ -63,10 +63,8 @@ def load_library() -> C.CDLL:
     return _lib
 
 
-# rj_device_t is opaque here: 4 KiB is far more than it needs (checked in the tests by
-# the sentinel after it staying intact).
+#: room for rj_device_t, which is opaque here (the library exports its size; checked at start).
 _STATE_BYTES = 4096
-_COUNTERS_OFFSET_SYMBOL = None
 
 
 class CDevice:
@@ -75,12 +73,13 @@ class CDevice:
     def __init__(self, config: DeviceConfig, lcd: Lcd, tx: Callable[[bytes], None],
                  on_frame: Callable[[int], None] | None = None, boot_id: int = 1) -> None:
         self.lib = load_library()
+        if C.c_size_t.in_dll(self.lib, "rj_state_size").value > _STATE_BYTES:
+            raise RuntimeError("rj_device_t is larger than the buffer cdevice.py reserves for it")
         self.config = config
         self.lcd = lcd
         self.tx = tx
         self.on_frame = on_frame
-        self._state = C.create_string_buffer(_STATE_BYTES + 16)
-        C.memset(C.addressof(self._state) + _STATE_BYTES, 0xA5, 16)
+        self._state = C.create_string_buffer(_STATE_BYTES)
         self._buf = C.create_string_buffer(config.max_body)
         self._callbacks = (_LCD_CMD(lambda _c, cmd: lcd.command(cmd)),
                            _BYTES(lambda _c, p, n: lcd.data(C.string_at(p, n))),
@@ -104,10 +103,6 @@ class CDevice:
     def feed(self, data: bytes) -> None:
         """Bytes from the link."""
         self.lib.rj_feed(self._state, data, len(data))
-
-    def guard_intact(self) -> bool:
-        """The bytes after the C state were never written."""
-        return C.string_at(C.addressof(self._state) + _STATE_BYTES, 16) == b"\xa5" * 16
 
     @property
     def counters(self) -> dict[str, int]:

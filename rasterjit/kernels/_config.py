@@ -8,3 +8,8 @@ from numba.core import config
 BOUNDSCHECK = bool(config.BOUNDSCHECK)
 PARALLEL = not BOUNDSCHECK
 CACHE = not BOUNDSCHECK
+
+#: Rows are dealt to the parallel loop in this many interleaved stripes (stripe t has rows
+#: t, t + STRIPES, ...), so threads share the sky and the ground alike whatever the
+#: picture (a static split into top and bottom halves leaves one thread idle).
+STRIPES = 64

@@ -6,7 +6,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from ._config import CACHE, PARALLEL
+from ._config import CACHE, PARALLEL, STRIPES
 
 
 @njit(parallel=PARALLEL, cache=CACHE)
@@ -16,19 +16,20 @@ def intensity_range(intensity, ids):
     H, W = ids.shape
     lo = np.full(H, np.inf)
     hi = np.full(H, -np.inf)
-    for row in prange(H):
-        a = np.inf
-        b = -np.inf
-        for col in range(W):
-            if ids[row, col] >= 0:
-                for c in range(3):
-                    v = intensity[row, col, c]
-                    if v < a:
-                        a = v
-                    if v > b:
-                        b = v
-        lo[row] = a
-        hi[row] = b
+    for t in prange(STRIPES):
+        for row in range(t, H, STRIPES):
+            a = np.inf
+            b = -np.inf
+            for col in range(W):
+                if ids[row, col] >= 0:
+                    for c in range(3):
+                        v = intensity[row, col, c]
+                        if v < a:
+                            a = v
+                        if v > b:
+                            b = v
+            lo[row] = a
+            hi[row] = b
     return lo.min(), hi.max()
 
 
@@ -44,21 +45,22 @@ def to_levels(intensity, ids, i_min, i_max, floor, rgb, ft):
     fl = ft(floor)
     gain = (ft(255.0) - fl) / span if span > zero else zero
     flat = ft(255.0) if i_max > 0.0 else fl
-    for row in prange(H):
-        for col in range(W):
-            if ids[row, col] < 0:
-                continue
-            for c in range(3):
-                if span > zero:
-                    L = fl + gain * (intensity[row, col, c] - lo)
-                else:
-                    L = flat
-                L = math.floor(L + 0.5)
-                if L < 0.0:
-                    L = 0.0
-                elif L > 255.0:
-                    L = 255.0
-                rgb[row, col, c] = np.uint8(L)
+    for t in prange(STRIPES):
+        for row in range(t, H, STRIPES):
+            for col in range(W):
+                if ids[row, col] < 0:
+                    continue
+                for c in range(3):
+                    if span > zero:
+                        L = fl + gain * (intensity[row, col, c] - lo)
+                    else:
+                        L = flat
+                    L = math.floor(L + 0.5)
+                    if L < 0.0:
+                        L = 0.0
+                    elif L > 255.0:
+                        L = 255.0
+                    rgb[row, col, c] = np.uint8(L)
 
 
 @njit(parallel=PARALLEL, cache=CACHE)
@@ -66,11 +68,32 @@ def resolve(samples, n, rgb):
     """rgb (H, W, 3) = the rounded mean of each pixel's n x n block of samples (nH, nW, 3)."""
     H, W = rgb.shape[0], rgb.shape[1]
     inv = 1.0 / (n * n)
-    for row in prange(H):
-        for col in range(W):
-            for c in range(3):
-                s = 0
-                for i in range(n):
-                    for j in range(n):
-                        s += samples[row * n + i, col * n + j, c]
-                rgb[row, col, c] = np.uint8(math.floor(s * inv + 0.5))
+    for t in prange(STRIPES):
+        for row in range(t, H, STRIPES):
+            for col in range(W):
+                for c in range(3):
+                    s = 0
+                    for i in range(n):
+                        for j in range(n):
+                            s += samples[row * n + i, col * n + j, c]
+                    rgb[row, col, c] = np.uint8(math.floor(s * inv + 0.5))
+
+
+@njit(parallel=PARALLEL, cache=CACHE)
+def finish(intensity, inv_z, ids, lit, inv_unit2, unit, out_intensity, out_depth):
+    """The Frame's float64 arrays in world units, in one pass: the raw diffuse value
+    (normalised value / unit^2; 0 on surfaces without a light, NaN on background) and the
+    depth z_v = unit / (1/z_v) (inf on background)."""
+    H, W = ids.shape
+    for t in prange(STRIPES):
+        for row in range(t, H, STRIPES):
+            for col in range(W):
+                if ids[row, col] < 0:
+                    out_depth[row, col] = np.inf
+                    for c in range(3):
+                        out_intensity[row, col, c] = np.nan
+                else:
+                    out_depth[row, col] = unit / np.float64(inv_z[row, col])
+                    for c in range(3):
+                        out_intensity[row, col, c] = (np.float64(intensity[row, col, c]) * inv_unit2
+                                                      if lit else 0.0)

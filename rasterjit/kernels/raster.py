@@ -23,7 +23,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from ._config import CACHE, PARALLEL
+from ._config import CACHE, PARALLEL, STRIPES
 
 #: Largest diffuse value a kernel writes (normalised units): a light on the surface itself.
 I_LIMIT = 1e30
@@ -79,23 +79,24 @@ def raster_ids(ids, inv_z, vx, vy, start, r0, r1, plane, poly_id, ft):
     H, W = ids.shape
     n = len(poly_id)
     half = ft(0.5)
-    for row in prange(H):
-        yc = ft(row) + half
-        for f in range(n):
-            if row < r0[f] or row >= r1[f]:
-                continue
-            ok, xl, al, bl, tl, xr, ar, br, tr = row_span(vx, vy, start[f], start[f + 1], yc)
-            if not ok:
-                continue
-            c0, c1 = col_range(xl, xr, W)
-            A = plane[f, 0]
-            B = plane[f, 1] * yc + plane[f, 2]
-            pid = poly_id[f]
-            for col in range(c0, c1):
-                iz = A * (ft(col) + half) + B
-                if iz > inv_z[row, col]:
-                    inv_z[row, col] = iz
-                    ids[row, col] = pid
+    for t in prange(STRIPES):
+        for row in range(t, H, STRIPES):
+            yc = ft(row) + half
+            for f in range(n):
+                if row < r0[f] or row >= r1[f]:
+                    continue
+                ok, xl, al, bl, tl, xr, ar, br, tr = row_span(vx, vy, start[f], start[f + 1], yc)
+                if not ok:
+                    continue
+                c0, c1 = col_range(xl, xr, W)
+                A = plane[f, 0]
+                B = plane[f, 1] * yc + plane[f, 2]
+                pid = poly_id[f]
+                for col in range(c0, c1):
+                    iz = A * (ft(col) + half) + B
+                    if iz > inv_z[row, col]:
+                        inv_z[row, col] = iz
+                        ids[row, col] = pid
 
 
 @njit(parallel=PARALLEL, cache=CACHE)
@@ -104,27 +105,28 @@ def raster_flat(ids, inv_z, intensity, vx, vy, start, r0, r1, plane, poly_id, va
     H, W = ids.shape
     n = len(poly_id)
     half = ft(0.5)
-    for row in prange(H):
-        yc = ft(row) + half
-        for f in range(n):
-            if row < r0[f] or row >= r1[f]:
-                continue
-            ok, xl, al, bl, tl, xr, ar, br, tr = row_span(vx, vy, start[f], start[f + 1], yc)
-            if not ok:
-                continue
-            c0, c1 = col_range(xl, xr, W)
-            A = plane[f, 0]
-            B = plane[f, 1] * yc + plane[f, 2]
-            pid = poly_id[f]
-            v0, v1, v2 = value[f, 0], value[f, 1], value[f, 2]
-            for col in range(c0, c1):
-                iz = A * (ft(col) + half) + B
-                if iz > inv_z[row, col]:
-                    inv_z[row, col] = iz
-                    ids[row, col] = pid
-                    intensity[row, col, 0] = v0
-                    intensity[row, col, 1] = v1
-                    intensity[row, col, 2] = v2
+    for t in prange(STRIPES):
+        for row in range(t, H, STRIPES):
+            yc = ft(row) + half
+            for f in range(n):
+                if row < r0[f] or row >= r1[f]:
+                    continue
+                ok, xl, al, bl, tl, xr, ar, br, tr = row_span(vx, vy, start[f], start[f + 1], yc)
+                if not ok:
+                    continue
+                c0, c1 = col_range(xl, xr, W)
+                A = plane[f, 0]
+                B = plane[f, 1] * yc + plane[f, 2]
+                pid = poly_id[f]
+                v0, v1, v2 = value[f, 0], value[f, 1], value[f, 2]
+                for col in range(c0, c1):
+                    iz = A * (ft(col) + half) + B
+                    if iz > inv_z[row, col]:
+                        inv_z[row, col] = iz
+                        ids[row, col] = pid
+                        intensity[row, col, 0] = v0
+                        intensity[row, col, 1] = v1
+                        intensity[row, col, 2] = v2
 
 
 @njit(parallel=PARALLEL, cache=CACHE)
@@ -140,39 +142,40 @@ def raster_gouraud(ids, inv_z, intensity, vx, vy, vI, start, r0, r1, plane, poly
     n = len(poly_id)
     half = ft(0.5)
     one = ft(1.0)
-    for row in prange(H):
-        yc = ft(row) + half
-        for f in range(n):
-            if row < r0[f] or row >= r1[f]:
-                continue
-            ok, xl, al, bl, tl, xr, ar, br, tr = row_span(vx, vy, start[f], start[f + 1], yc)
-            if not ok:
-                continue
-            c0, c1 = col_range(xl, xr, W)
-            if c0 >= c1:
-                continue
-            l0 = vI[al, 0] + tl * (vI[bl, 0] - vI[al, 0])
-            l1 = vI[al, 1] + tl * (vI[bl, 1] - vI[al, 1])
-            l2 = vI[al, 2] + tl * (vI[bl, 2] - vI[al, 2])
-            d0 = vI[ar, 0] + tr * (vI[br, 0] - vI[ar, 0]) - l0
-            d1 = vI[ar, 1] + tr * (vI[br, 1] - vI[ar, 1]) - l1
-            d2 = vI[ar, 2] + tr * (vI[br, 2] - vI[ar, 2]) - l2
-            inv_w = one / (xr - xl)
-            A = plane[f, 0]
-            B = plane[f, 1] * yc + plane[f, 2]
-            pid = poly_id[f]
-            for col in range(c0, c1):
-                xc = ft(col) + half
-                iz = A * xc + B
-                if iz > inv_z[row, col]:
-                    inv_z[row, col] = iz
-                    ids[row, col] = pid
-                    t = (xc - xl) * inv_w
-                    t = min(max(t, ft(0.0)), one)
-                    s = one / iz if perspective else one
-                    intensity[row, col, 0] = (l0 + t * d0) * s
-                    intensity[row, col, 1] = (l1 + t * d1) * s
-                    intensity[row, col, 2] = (l2 + t * d2) * s
+    for t in prange(STRIPES):
+        for row in range(t, H, STRIPES):
+            yc = ft(row) + half
+            for f in range(n):
+                if row < r0[f] or row >= r1[f]:
+                    continue
+                ok, xl, al, bl, tl, xr, ar, br, tr = row_span(vx, vy, start[f], start[f + 1], yc)
+                if not ok:
+                    continue
+                c0, c1 = col_range(xl, xr, W)
+                if c0 >= c1:
+                    continue
+                l0 = vI[al, 0] + tl * (vI[bl, 0] - vI[al, 0])
+                l1 = vI[al, 1] + tl * (vI[bl, 1] - vI[al, 1])
+                l2 = vI[al, 2] + tl * (vI[bl, 2] - vI[al, 2])
+                d0 = vI[ar, 0] + tr * (vI[br, 0] - vI[ar, 0]) - l0
+                d1 = vI[ar, 1] + tr * (vI[br, 1] - vI[ar, 1]) - l1
+                d2 = vI[ar, 2] + tr * (vI[br, 2] - vI[ar, 2]) - l2
+                inv_w = one / (xr - xl)
+                A = plane[f, 0]
+                B = plane[f, 1] * yc + plane[f, 2]
+                pid = poly_id[f]
+                for col in range(c0, c1):
+                    xc = ft(col) + half
+                    iz = A * xc + B
+                    if iz > inv_z[row, col]:
+                        inv_z[row, col] = iz
+                        ids[row, col] = pid
+                        t = (xc - xl) * inv_w
+                        t = min(max(t, ft(0.0)), one)
+                        s = one / iz if perspective else one
+                        intensity[row, col, 0] = (l0 + t * d0) * s
+                        intensity[row, col, 1] = (l1 + t * d1) * s
+                        intensity[row, col, 2] = (l2 + t * d2) * s
 
 
 @njit(parallel=PARALLEL, cache=CACHE)
@@ -188,43 +191,44 @@ def raster_exact(ids, inv_z, intensity, vx, vy, start, r0, r1, plane, poly_id,
     one = ft(1.0)
     zero = ft(0.0)
     limit = ft(I_LIMIT)
-    for row in prange(H):
-        yc = ft(row) + half
-        for f in range(n):
-            if row < r0[f] or row >= r1[f]:
-                continue
-            ok, xl, al, bl, tl, xr, ar, br, tr = row_span(vx, vy, start[f], start[f + 1], yc)
-            if not ok:
-                continue
-            c0, c1 = col_range(xl, xr, W)
-            A = plane[f, 0]
-            B = plane[f, 1] * yc + plane[f, 2]
-            nx, ny, nz = normal[f, 0], normal[f, 1], normal[f, 2]
-            k0, k1, k2 = refl[f, 0], refl[f, 1], refl[f, 2]
-            rx0 = ray0[0] + ray_v[0] * yc
-            ry0 = ray0[1] + ray_v[1] * yc
-            rz0 = ray0[2] + ray_v[2] * yc
-            pid = poly_id[f]
-            for col in range(c0, c1):
-                xc = ft(col) + half
-                iz = A * xc + B
-                if iz > inv_z[row, col]:
-                    inv_z[row, col] = iz
-                    ids[row, col] = pid
-                    z = one / iz
-                    lx = light[0] - (eye[0] + z * (rx0 + ray_u[0] * xc))
-                    ly = light[1] - (eye[1] + z * (ry0 + ray_u[1] * xc))
-                    lz = light[2] - (eye[2] + z * (rz0 + ray_u[2] * xc))
-                    nr = nx * lx + ny * ly + nz * lz
-                    g = zero
-                    if nr > zero:
-                        d2 = lx * lx + ly * ly + lz * lz
-                        g = nr / (math.sqrt(d2) * d2)
-                        if not g < limit:
-                            g = limit
-                    intensity[row, col, 0] = k0 * g
-                    intensity[row, col, 1] = k1 * g
-                    intensity[row, col, 2] = k2 * g
+    for t in prange(STRIPES):
+        for row in range(t, H, STRIPES):
+            yc = ft(row) + half
+            for f in range(n):
+                if row < r0[f] or row >= r1[f]:
+                    continue
+                ok, xl, al, bl, tl, xr, ar, br, tr = row_span(vx, vy, start[f], start[f + 1], yc)
+                if not ok:
+                    continue
+                c0, c1 = col_range(xl, xr, W)
+                A = plane[f, 0]
+                B = plane[f, 1] * yc + plane[f, 2]
+                nx, ny, nz = normal[f, 0], normal[f, 1], normal[f, 2]
+                k0, k1, k2 = refl[f, 0], refl[f, 1], refl[f, 2]
+                rx0 = ray0[0] + ray_v[0] * yc
+                ry0 = ray0[1] + ray_v[1] * yc
+                rz0 = ray0[2] + ray_v[2] * yc
+                pid = poly_id[f]
+                for col in range(c0, c1):
+                    xc = ft(col) + half
+                    iz = A * xc + B
+                    if iz > inv_z[row, col]:
+                        inv_z[row, col] = iz
+                        ids[row, col] = pid
+                        z = one / iz
+                        lx = light[0] - (eye[0] + z * (rx0 + ray_u[0] * xc))
+                        ly = light[1] - (eye[1] + z * (ry0 + ray_u[1] * xc))
+                        lz = light[2] - (eye[2] + z * (rz0 + ray_u[2] * xc))
+                        nr = nx * lx + ny * ly + nz * lz
+                        g = zero
+                        if nr > zero:
+                            d2 = lx * lx + ly * ly + lz * lz
+                            g = nr / (math.sqrt(d2) * d2)
+                            if not g < limit:
+                                g = limit
+                        intensity[row, col, 0] = k0 * g
+                        intensity[row, col, 1] = k1 * g
+                        intensity[row, col, 2] = k2 * g
 
 
 @njit(parallel=PARALLEL, cache=CACHE)
@@ -235,21 +239,22 @@ def fill_shadow(ids, intensity, shadow, vx, vy, start, r0, r1, ft):
     n = len(r0)
     half = ft(0.5)
     zero = ft(0.0)
-    for row in prange(H):
-        yc = ft(row) + half
-        for f in range(n):
-            if row < r0[f] or row >= r1[f]:
-                continue
-            ok, xl, al, bl, tl, xr, ar, br, tr = row_span(vx, vy, start[f], start[f + 1], yc)
-            if not ok:
-                continue
-            c0, c1 = col_range(xl, xr, W)
-            for col in range(c0, c1):
-                if ids[row, col] == 0:
-                    shadow[row, col] = True
-                    intensity[row, col, 0] = zero
-                    intensity[row, col, 1] = zero
-                    intensity[row, col, 2] = zero
+    for t in prange(STRIPES):
+        for row in range(t, H, STRIPES):
+            yc = ft(row) + half
+            for f in range(n):
+                if row < r0[f] or row >= r1[f]:
+                    continue
+                ok, xl, al, bl, tl, xr, ar, br, tr = row_span(vx, vy, start[f], start[f + 1], yc)
+                if not ok:
+                    continue
+                c0, c1 = col_range(xl, xr, W)
+                for col in range(c0, c1):
+                    if ids[row, col] == 0:
+                        shadow[row, col] = True
+                        intensity[row, col, 0] = zero
+                        intensity[row, col, 1] = zero
+                        intensity[row, col, 2] = zero
 
 
 @njit(cache=CACHE, inline="always")
@@ -288,30 +293,31 @@ def shadow_rays(ids, inv_z, intensity, shadow, eye, light, ray0, ray_u, ray_v, l
     one = ft(1.0)
     zero = ft(0.0)
     t_max = one - eps
-    for row in prange(H):
-        yc = ft(row) + half
-        for col in range(W):
-            pid = ids[row, col]
-            if pid < 0:
-                continue
-            if not (intensity[row, col, 0] > zero or intensity[row, col, 1] > zero
-                    or intensity[row, col, 2] > zero):
-                continue
-            xc = ft(col) + half
-            z = one / inv_z[row, col]
-            px = eye[0] + z * (ray0[0] + ray_u[0] * xc + ray_v[0] * yc)
-            py = eye[1] + z * (ray0[1] + ray_u[1] * xc + ray_v[1] * yc)
-            pz = eye[2] + z * (ray0[2] + ray_u[2] * xc + ray_v[2] * yc)
-            dx, dy, dz = light[0] - px, light[1] - py, light[2] - pz
-            for k in range(nb):
-                if k + 1 == pid:
+    for t in prange(STRIPES):
+        for row in range(t, H, STRIPES):
+            yc = ft(row) + half
+            for col in range(W):
+                pid = ids[row, col]
+                if pid < 0:
                     continue
-                if _segment_hits_box(px, py, pz, dx, dy, dz, lo, hi, k, eps, t_max):
-                    shadow[row, col] = True
-                    intensity[row, col, 0] = zero
-                    intensity[row, col, 1] = zero
-                    intensity[row, col, 2] = zero
-                    break
+                if not (intensity[row, col, 0] > zero or intensity[row, col, 1] > zero
+                        or intensity[row, col, 2] > zero):
+                    continue
+                xc = ft(col) + half
+                z = one / inv_z[row, col]
+                px = eye[0] + z * (ray0[0] + ray_u[0] * xc + ray_v[0] * yc)
+                py = eye[1] + z * (ray0[1] + ray_u[1] * xc + ray_v[1] * yc)
+                pz = eye[2] + z * (ray0[2] + ray_u[2] * xc + ray_v[2] * yc)
+                dx, dy, dz = light[0] - px, light[1] - py, light[2] - pz
+                for k in range(nb):
+                    if k + 1 == pid:
+                        continue
+                    if _segment_hits_box(px, py, pz, dx, dy, dz, lo, hi, k, eps, t_max):
+                        shadow[row, col] = True
+                        intensity[row, col, 0] = zero
+                        intensity[row, col, 1] = zero
+                        intensity[row, col, 2] = zero
+                        break
 
 
 @njit(parallel=PARALLEL, cache=CACHE)
@@ -330,17 +336,18 @@ def fill_flat(rgb, vx, vy, start, colors):
             lo = min(lo, vy[i])
             hi = max(hi, vy[i])
         r0[f], r1[f] = col_range(lo, hi, H)
-    for row in prange(H):
-        yc = row + 0.5
-        for f in range(n):
-            if row < r0[f] or row >= r1[f]:
-                continue
-            ok, xl, al, bl, tl, xr, ar, br, tr = row_span(vx, vy, start[f], start[f + 1], yc)
-            if not ok:
-                continue
-            c0, c1 = col_range(xl, xr, W)
-            c_r, c_g, c_b = colors[f, 0], colors[f, 1], colors[f, 2]
-            for col in range(c0, c1):
-                rgb[row, col, 0] = c_r
-                rgb[row, col, 1] = c_g
-                rgb[row, col, 2] = c_b
+    for t in prange(STRIPES):
+        for row in range(t, H, STRIPES):
+            yc = row + 0.5
+            for f in range(n):
+                if row < r0[f] or row >= r1[f]:
+                    continue
+                ok, xl, al, bl, tl, xr, ar, br, tr = row_span(vx, vy, start[f], start[f + 1], yc)
+                if not ok:
+                    continue
+                c0, c1 = col_range(xl, xr, W)
+                c_r, c_g, c_b = colors[f, 0], colors[f, 1], colors[f, 2]
+                for col in range(c0, c1):
+                    rgb[row, col, 0] = c_r
+                    rgb[row, col, 1] = c_g
+                    rgb[row, col, 2] = c_b
