@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import pipeline as pl
+from .kernels.raster import I_LIMIT
 from .scene import Scene
 
 AXIS_COLORS = np.array([[255, 0, 0], [0, 255, 0], [0, 0, 255]], dtype=np.uint8)
@@ -23,6 +24,10 @@ RAY_COLOR = (0, 255, 0)
 LIGHT_COLOR = (255, 255, 0)
 #: Half-size of the light marker (a "+" and an "x"), in pixels.
 LIGHT_MARKER = 3.0
+#: Polygons are clipped to the screen grown by this many screen sizes on every side, so
+#: the coordinates a kernel sees stay small enough for float32 (the near plane lets them
+#: reach 1e12 and more).
+GUARD_BAND = 1.0
 #: Fraction of the screen half-size that the fitted scene fills.
 FIT_MARGIN = 0.9
 
@@ -39,10 +44,12 @@ class Polygons:
     plane: np.ndarray       # (n, 3) 1/z_v = A u + B v + C (normalised units)
     poly_id: np.ndarray     # (n,) value for Frame.ids: 0 ground, k cube
     vI: np.ndarray          # (nv, 3) diffuse value at each vertex (normalised units)
+    vIz: np.ndarray         # (nv, 3) the same divided by z_v (perspective interpolation)
     viz: np.ndarray         # (nv,) 1/z_v at each vertex
     value: np.ndarray       # (n, 3) diffuse value at the face's centre (flat shading)
     normal: np.ndarray      # (n, 3) outward world normal
     refl: np.ndarray        # (n, 3) reflectivity K
+    anchor: np.ndarray      # (n, 3) a world point of the face's plane (its first corner)
 
     def __len__(self) -> int:
         return len(self.poly_id)
@@ -127,14 +134,29 @@ class Camera:
 
 
 def near_plane(scene: Scene, cam: Camera, unit: float) -> float:
-    """The near plane (normalised units): half the distance from the camera to the nearest
-    surface, kept within [1e-12, 1e-3] rho so the projected coordinates stay finite."""
+    """A first near plane (normalised units): half the distance from the camera to the
+    nearest surface, kept within [1e-12, 1e-3] rho so the projected coordinates stay finite
+    (frustum_near narrows it once the screen scale is known)."""
     rho = float(np.linalg.norm(cam.eye))
-    d = [pl.box_distance(*pl.cube_box(c, unit), cam.eye) for c in scene.cubes]
+    d = []
+    if scene.cubes:
+        lo, hi, _ = _cube_arrays(scene, unit)
+        gap = np.maximum(np.maximum(lo - cam.eye, 0.0), cam.eye - hi)
+        d.append(float(np.sqrt(np.sum(gap * gap, axis=1)).min()))
     if scene.ground is not None and cam.eye[2] > 0:
         d.append(float(cam.eye[2]))
     d_min = min(d) if d else rho
     return min(max(0.5 * d_min, 1e-12 * rho), 1e-3 * rho)
+
+
+def frustum_near(near: float, cam: Camera) -> float:
+    """The near plane narrowed so that no surface point that can show on the screen is cut
+    off: a point seen at pixel offset (x_p, y_p) from the centre has depth z_v >= distance /
+    sqrt(1 + (x_p/D)^2 + (y_p/D)^2), and the screen's corners bound x_p and y_p."""
+    a = cam.W / (2.0 * cam.scale * cam.D)
+    b = cam.H / (2.0 * cam.scale * cam.D)
+    rho = float(np.linalg.norm(cam.eye))
+    return max(near / math.sqrt(1.0 + a * a + b * b), 1e-12 * rho)
 
 
 def fit_scale(points_v: np.ndarray, cam: Camera, near: float) -> float:
@@ -147,21 +169,31 @@ def fit_scale(points_v: np.ndarray, cam: Camera, near: float) -> float:
     ext_x, ext_y = float(pp[:, 0].max()), float(pp[:, 1].max())
     cand = []
     if ext_x > 0:
-        cand.append(cam.W / 2 / ext_x)
+        cand.append(_fit_half(cam.W) / ext_x)
     if ext_y > 0:
-        cand.append(cam.H / 2 / ext_y)
+        cand.append(_fit_half(cam.H) / ext_y)
     if not cand:
         return 1.0
-    s = FIT_MARGIN * min(cand)
+    s = min(cand)
     return s if math.isfinite(s) and s > 0 else 1.0
+
+
+def _fit_half(n: int) -> float:
+    """Pixels from the screen centre to where the fitted scene's extreme point lands: about
+    FIT_MARGIN of the half-size, on a pixel centre rather than a pixel boundary, so the
+    extreme point (often a line's end) is not at a rounding tie."""
+    margin = math.floor((1.0 - FIT_MARGIN) * n / 2.0) + 0.5
+    half = n / 2.0 - margin
+    return half if half > 0 else FIT_MARGIN * n / 2.0
 
 
 def _fit_points(scene: Scene, unit: float) -> np.ndarray:
     """The world points (normalised) the automatic scale keeps on the screen: cube vertices,
     axis ends, the light and its rays' shadow points; the ground only in an empty scene."""
     pts = [np.zeros((1, 3))]
-    for c in scene.cubes:
-        pts.append(pl.cube_vertices(*pl.cube_box(c, unit)))
+    if scene.cubes:
+        lo, hi, _ = _cube_arrays(scene, unit)
+        pts.append((lo[:, None, :] + _BITS[None] * (hi - lo)[:, None, :]).reshape(-1, 3))
     if scene.axes is not None:
         pts.append(np.eye(3) * scene.axes.length / unit)
     if scene.light is not None:
@@ -177,72 +209,111 @@ def _fit_points(scene: Scene, unit: float) -> np.ndarray:
     return np.concatenate(pts)
 
 
-def _row_range(vy_list: list[np.ndarray], height: int) -> tuple[np.ndarray, np.ndarray]:
-    lo = np.array([v.min() for v in vy_list]) if vy_list else np.empty(0)
-    hi = np.array([v.max() for v in vy_list]) if vy_list else np.empty(0)
-    r0 = np.clip(np.ceil(lo - 0.5), 0, height).astype(np.int64)
-    r1 = np.clip(np.ceil(hi - 0.5), 0, height).astype(np.int64)
-    return r0, r1
-
-
-def _on_screen(uv: np.ndarray, W: int, H: int) -> bool:
-    return bool(uv[:, 0].max() > 0 and uv[:, 0].min() < W and uv[:, 1].max() > 0 and uv[:, 1].min() < H)
-
 
 class _PolygonBuilder:
-    """Collects clipped, projected polygons and packs them for the kernels."""
+    """Collects clipped, projected polygons in blocks and packs them for the kernels."""
 
     def __init__(self, cam: Camera, near: float):
         self.cam, self.near = cam, near
-        self.uv: list[np.ndarray] = []
-        self.vI: list[np.ndarray] = []
-        self.normal: list[np.ndarray] = []
-        self.refl: list[np.ndarray] = []
-        self.anchor: list[np.ndarray] = []
-        self.ids: list[int] = []
-        self.viz: list[np.ndarray] = []
-        self.value: list[np.ndarray] = []
+        self.blocks: list[tuple] = []
 
     def add(self, pw: np.ndarray, normal, refl, poly_id: int, vI: np.ndarray | None = None,
             value=None) -> None:
         """Add the world polygon pw (n, 3) (already known to face the camera), with optional
         diffuse values at its vertices (vI) or one for the whole face (value)."""
-        pv = self.cam.viewer(pw)
-        attrs = vI if vI is not None else np.zeros((len(pw), 3))
-        if pv[:, 2].min() < self.near:
-            pv, attrs = pl.clip_polygon_near(pv, attrs, self.near)
-            if len(pv) < 3:
-                return
-        uv = self.cam.screen(pv)
-        if not _on_screen(uv, self.cam.W, self.cam.H):
+        self.add_batch(pw[None], np.asarray(normal, float)[None], np.asarray(refl, float)[None],
+                       np.array([poly_id]), None if vI is None else vI[None],
+                       None if value is None else np.asarray(value, float)[None])
+
+    def add_batch(self, pw: np.ndarray, normal: np.ndarray, refl: np.ndarray, ids: np.ndarray,
+                  vI: np.ndarray | None = None, value: np.ndarray | None = None) -> None:
+        """Add m polygons of k vertices each: pw (m, k, 3), normal and refl (m, 3), ids (m,),
+        vI (m, k, 3) or None, value (m, 3) or None.  Polygons crossing the near plane are
+        clipped one by one; the rest are projected together."""
+        m, k = pw.shape[:2]
+        if m == 0:
             return
-        self.uv.append(uv)
-        self.vI.append(attrs)
-        self.normal.append(np.asarray(normal, dtype=np.float64))
-        self.refl.append(np.asarray(refl, dtype=np.float64))
-        self.anchor.append(pw[0])
-        self.ids.append(poly_id)
-        self.viz.append(1.0 / pv[:, 2])
-        self.value.append(np.zeros(3) if value is None else np.asarray(value, dtype=np.float64))
+        vI = np.zeros((m, k, 3)) if vI is None else vI
+        value = np.zeros((m, 3)) if value is None else value
+        pv = self.cam.viewer(pw)
+        zmin = pv[:, :, 2].min(axis=1)
+        for i in np.flatnonzero(zmin < self.near):
+            cpv, cvI = pl.clip_polygon_near(pv[i], vI[i], self.near)
+            if len(cpv) >= 3:
+                self._keep(cpv[None], cvI[None], pw[i:i + 1, 0], normal[i:i + 1], refl[i:i + 1],
+                           ids[i:i + 1], value[i:i + 1])
+        ok = zmin >= self.near
+        if ok.any():
+            self._keep(pv[ok], vI[ok], pw[ok, 0], normal[ok], refl[ok], ids[ok], value[ok])
+
+    def _keep(self, pv, vI, anchor, normal, refl, ids, value) -> None:
+        """Project polygons (m, k, 3) that are in front of the near plane; keep those on
+        screen, clipped to the guard band (see pipeline.clip_polygon_rect)."""
+        uv = self.cam.screen(pv)
+        W, H = self.cam.W, self.cam.H
+        on = ((uv[:, :, 0].max(axis=1) > 0) & (uv[:, :, 0].min(axis=1) < W)
+              & (uv[:, :, 1].max(axis=1) > 0) & (uv[:, :, 1].min(axis=1) < H))
+        if not on.any():
+            return
+        uv, vI = uv[on], vI[on]
+        viz = 1.0 / pv[on][:, :, 2]
+        # per vertex: I (screen-linear, bilinear), I/z and 1/z (screen-linear, perspective)
+        attrs = np.concatenate([vI, vI * viz[:, :, None], viz[:, :, None]], axis=2)
+        rest = [normal[on], refl[on], anchor[on], ids[on], value[on]]
+        g = GUARD_BAND * max(W, H)
+        box = (-g, -g, W + g, H + g)
+        wide = ((uv[:, :, 0].min(axis=1) < box[0]) | (uv[:, :, 1].min(axis=1) < box[1])
+                | (uv[:, :, 0].max(axis=1) > box[2]) | (uv[:, :, 1].max(axis=1) > box[3]))
+        for i in np.flatnonzero(wide):
+            cuv, cat = pl.clip_polygon_rect(uv[i], attrs[i], box)
+            if len(cuv) >= 3:
+                self._block(cuv[None], cat[None], *(r[i:i + 1] for r in rest))
+        if (~wide).any():
+            self._block(uv[~wide], attrs[~wide], *(r[~wide] for r in rest))
+
+    def _block(self, uv, attrs, normal, refl, anchor, ids, value) -> None:
+        m, k = uv.shape[:2]
+        flat = attrs.reshape(m * k, 7)
+        self.blocks.append((uv.reshape(m * k, 2), np.full(m, k, dtype=np.int64),
+                            flat[:, 0:3], flat[:, 3:6], flat[:, 6],
+                            uv[:, :, 1].min(axis=1), uv[:, :, 1].max(axis=1),
+                            normal, refl, anchor, ids, value))
+
+    def __len__(self) -> int:
+        return sum(len(b[1]) for b in self.blocks)
 
     def pack(self) -> Polygons:
-        n = len(self.ids)
-        counts = np.array([len(u) for u in self.uv], dtype=np.int64)
+        cat = (lambda i, shape: np.concatenate([b[i] for b in self.blocks])  # noqa: E731
+               if self.blocks else np.empty(shape))
+        uv, counts = cat(0, (0, 2)), cat(1, (0,)).astype(np.int64)
+        vI, vIz, viz = cat(2, (0, 3)), cat(3, (0, 3)), cat(4, (0,))
+        ylo, yhi = cat(5, (0,)), cat(6, (0,))
+        normal, refl, anchor = cat(7, (0, 3)), cat(8, (0, 3)), cat(9, (0, 3))
+        ids, value = cat(10, (0,)).astype(np.int64), cat(11, (0, 3))
+        n = len(counts)
         start = np.zeros(n + 1, dtype=np.int64)
         np.cumsum(counts, out=start[1:])
-        uv = np.concatenate(self.uv) if n else np.empty((0, 2))
-        r0, r1 = _row_range([u[:, 1] for u in self.uv], self.cam.H)
-        normal = np.array(self.normal).reshape(n, 3)
-        plane = (self.cam.depth_plane(normal, np.array(self.anchor).reshape(n, 3))
-                 if n else np.empty((0, 3)))
+        H = self.cam.H
+        r0 = np.clip(np.ceil(ylo - 0.5), 0, H).astype(np.int64)
+        r1 = np.clip(np.ceil(yhi - 0.5), 0, H).astype(np.int64)
+        plane = self.cam.depth_plane(normal, anchor) if n else np.empty((0, 3))
         return Polygons(
             vx=np.ascontiguousarray(uv[:, 0]), vy=np.ascontiguousarray(uv[:, 1]), start=start,
-            r0=r0, r1=r1, plane=np.ascontiguousarray(plane),
-            poly_id=np.array(self.ids, dtype=np.int64),
-            vI=np.concatenate(self.vI) if n else np.empty((0, 3)),
-            viz=np.concatenate(self.viz) if n else np.empty(0),
-            value=np.array(self.value).reshape(n, 3),
-            normal=normal, refl=np.array(self.refl).reshape(n, 3))
+            r0=r0, r1=r1, plane=np.ascontiguousarray(plane), poly_id=ids, vI=vI, vIz=vIz, viz=viz,
+            value=value, normal=normal, refl=refl, anchor=anchor)
+
+
+#: Unit-cube corner offsets in the order of pipeline.cube_vertices.
+_BITS = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0],
+                  [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1]], dtype=np.float64)
+
+
+def _cube_arrays(scene: Scene, unit: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Minimum and maximum corners (n, 3) of every cube, normalised, and reflectivities."""
+    lo = np.array([c.corner for c in scene.cubes], dtype=np.float64).reshape(-1, 3) / unit
+    hi = np.array([c.far_corner for c in scene.cubes], dtype=np.float64).reshape(-1, 3) / unit
+    K = np.array([c.reflectivity for c in scene.cubes], dtype=np.float64).reshape(-1, 3)
+    return lo, hi, K
 
 
 def _faces(scene: Scene, cam: Camera, near: float, unit: float, shading: str) -> Polygons:
@@ -253,27 +324,29 @@ def _faces(scene: Scene, cam: Camera, near: float, unit: float, shading: str) ->
     corners = Ps is not None and shading in ("bilinear", "perspective")
     centre = Ps is not None and shading == "flat"
 
-    def values(pw, n, K):
-        vI = pl.diffuse(pw, n, K, Ps) if corners else None
-        value = pl.diffuse(pw.mean(axis=0)[None], n, K, Ps)[0] if centre else None
-        return vI, value
+    def add(pw, n, K, ids):
+        m, k = pw.shape[:2]
+        vI = value = None
+        if corners:
+            vI = np.minimum(pl.diffuse(pw.reshape(m * k, 3), np.repeat(n, k, axis=0),
+                                       np.repeat(K, k, axis=0), Ps), I_LIMIT).reshape(m, k, 3)
+        if centre:
+            value = np.minimum(pl.diffuse(pw.mean(axis=1), n, K, Ps), I_LIMIT)
+        b.add_batch(pw, n, K, ids, vI, value)
 
-    boxes = [pl.cube_box(c, unit) for c in scene.cubes]
-    order = np.argsort([pl.box_distance(lo, hi, cam.eye) for lo, hi in boxes], kind="stable")
-    for k in order:
-        lo, hi = boxes[k]
-        verts = pl.cube_vertices(lo, hi)
-        K = scene.cubes[k].reflectivity
-        for f in range(6):
-            pw = verts[pl.FACE_CORNERS[f]]
-            n = pl.FACE_NORMALS[f]
-            if float(n @ (cam.eye - pw[0])) <= 0.0:
-                continue  # back face
-            b.add(pw, n, K, int(k) + 1, *values(pw, n, K))
+    if scene.cubes:
+        lo, hi, K = _cube_arrays(scene, unit)
+        gap = np.maximum(np.maximum(lo - cam.eye, 0.0), cam.eye - hi)
+        order = np.argsort(np.sum(gap * gap, axis=1), kind="stable")
+        verts = lo[order, None, :] + _BITS[None] * (hi - lo)[order, None, :]   # (n, 8, 3)
+        quads = verts[:, pl.FACE_CORNERS]                                        # (n, 6, 4, 3)
+        front = np.einsum("nfd,fd->nf", cam.eye - quads[:, :, 0], pl.FACE_NORMALS) > 0.0
+        ci, fi = np.nonzero(front)
+        add(quads[ci, fi], pl.FACE_NORMALS[fi], K[order[ci]], order[ci] + 1)
     g = scene.ground
     if g is not None and cam.eye[2] > 0:
-        pw = pl.ground_corners(g) / unit
-        b.add(pw, pl.GROUND_NORMAL, g.reflectivity, 0, *values(pw, pl.GROUND_NORMAL, g.reflectivity))
+        pw = (pl.ground_corners(g) / unit)[None]
+        add(pw, pl.GROUND_NORMAL[None], np.asarray(g.reflectivity, float)[None], np.array([0]))
     return b.pack()
 
 
@@ -285,12 +358,15 @@ def _shadows(scene: Scene, cam: Camera, near: float, unit: float) -> Polygons | 
     Ps = np.asarray(light.position) / unit
     square = pl.ground_corners(g)[:, :2] / unit
     b = _PolygonBuilder(cam, near)
-    for c in scene.cubes:
-        poly = pl.ground_shadow_polygon(*pl.cube_box(c, unit), Ps, square)
-        if len(poly) >= 3:
-            pw = np.column_stack([poly, np.zeros(len(poly))])
-            b.add(pw, pl.GROUND_NORMAL, g.reflectivity, 0)
-    return b.pack() if len(b.ids) else None
+    lo, hi, _ = _cube_arrays(scene, unit)
+    polys = [p for p in pl.ground_shadow_polygons(lo, hi, Ps, square) if len(p) >= 3]
+    K = np.asarray(g.reflectivity, dtype=np.float64)
+    for k in sorted({len(p) for p in polys}):
+        same = np.array([p for p in polys if len(p) == k])                    # (m, k, 2)
+        pw = np.concatenate([same, np.zeros(same.shape[:2] + (1,))], axis=2)
+        m = len(same)
+        b.add_batch(pw, np.tile(pl.GROUND_NORMAL, (m, 1)), np.tile(K, (m, 1)), np.zeros(m, np.int64))
+    return b.pack() if len(b) else None
 
 
 def _segments(scene: Scene, cam: Camera, near: float, unit: float) -> Segments:
@@ -321,7 +397,7 @@ def _segments(scene: Scene, cam: Camera, near: float, unit: float) -> Segments:
     if Ps is not None:
         pv = cam.viewer(Ps)
         if pv[2] > near:
-            u, v = cam.screen(pv[None])[0]
+            u, v = np.floor(cam.screen(pv[None])[0]) + 0.5  # on a pixel centre: exact diagonals
             m = LIGHT_MARKER
             for du0, dv0, du1, dv1 in ((-m, 0, m, 0), (0, -m, 0, m), (-m + 1, -m + 1, m - 1, m - 1),
                                        (-m + 1, m - 1, m - 1, -m + 1)):
@@ -346,7 +422,7 @@ def setup_camera(scene: Scene, size: tuple[int, int] | None = None,
         cam.scale = scene.screen.scale
     else:
         cam.scale = fit_scale(cam.viewer(_fit_points(scene, unit)), cam, near)
-    return cam, unit, near
+    return cam, unit, frustum_near(near, cam)
 
 
 def build(scene: Scene, shading: str = "bilinear", size: tuple[int, int] | None = None,

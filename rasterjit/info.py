@@ -78,7 +78,7 @@ def _face(pw: np.ndarray, n: np.ndarray, K, Ps, eye: np.ndarray) -> dict[str, An
     return {
         "normal": n.tolist(),
         "visible": bool(n @ (eye - pw[0]) > 0),
-        "corners": [{"world": p.tolist(), "intensity": I[i].tolist()} for i, p in enumerate(pw)],
+        "corners": [{"world": p.tolist(), "intensity": _vec(I[i])} for i, p in enumerate(pw)],
     }
 
 

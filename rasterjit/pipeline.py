@@ -132,19 +132,25 @@ def shadow_point(P: np.ndarray, Ps, lam: np.ndarray) -> tuple[np.ndarray, np.nda
 
 def diffuse(P: np.ndarray, n, K, Ps) -> np.ndarray:
     """Diffuse reflection I_c = K_c cos(phi) / |r|^2 with r = P_s - P and
-    cos(phi) = n.r / (|n| |r|) (seed eq. 3), Lambert-clamped: 0 where n.r <= 0 or r = 0.
-    P (N, 3), n (3,) or (N, 3), K (3,); returns (N, 3)."""
+    cos(phi) = n.r / (|n| |r|) (seed eq. 3), Lambert-clamped: 0 where n.r <= 0 or r = 0;
+    inf where the value overflows (the light within ~1e-154 of the point).
+    P (N, 3), n (3,) or (N, 3), K (3,) or (N, 3); returns (N, 3)."""
     P = np.atleast_2d(np.asarray(P, dtype=np.float64))
     r = np.asarray(Ps, dtype=np.float64) - P
     n = np.broadcast_to(np.asarray(n, dtype=np.float64), P.shape)
-    nr = np.sum(n * r, axis=1)
-    d2 = np.sum(r * r, axis=1)
-    nn = np.sqrt(np.sum(n * n, axis=1))
-    ok = (nr > 0.0) & (d2 > 0.0)
+    # r is scaled by its largest component first, so a light a hair (1e-300) off the point
+    # still gives a value (huge, or inf when it overflows) instead of 0 from an underflow
+    m = np.max(np.abs(r), axis=1)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        g = np.where(ok, nr / (nn * np.sqrt(d2) * d2), 0.0)
-    g = np.where(np.isfinite(g), g, 0.0)
-    return g[:, None] * np.asarray(K, dtype=np.float64)[None, :]
+        rs = r / np.where(m > 0.0, m, 1.0)[:, None]
+        nr = np.sum(n * rs, axis=1)
+        d = np.sqrt(np.sum(rs * rs, axis=1))
+        nn = np.sqrt(np.sum(n * n, axis=1))
+        g = np.where((nr > 0.0) & (m > 0.0), nr / (nn * d * d * d) / m / m, 0.0)
+    g = np.where(np.isnan(g), 0.0, g)
+    K = np.broadcast_to(np.asarray(K, dtype=np.float64), P.shape)
+    with np.errstate(invalid="ignore"):
+        return np.where(K > 0.0, g[:, None] * K, 0.0)  # K = 0 is black even where g is inf
 
 
 # ---------------------------------------------------------------------------
@@ -213,6 +219,32 @@ def clip_polygon_halfplane(poly: np.ndarray, nrm: np.ndarray, c: float) -> np.nd
     return np.array(out) if out else np.empty((0, 2))
 
 
+def clip_polygon_rect(uv: np.ndarray, attrs: np.ndarray, box) -> tuple[np.ndarray, np.ndarray]:
+    """Clip a convex screen polygon (n, 2) with per-vertex attributes (n, k) that are linear
+    on the screen to the rectangle box = (u0, v0, u1, v1).  Crossings are computed from the
+    endpoints in a canonical order, so polygons sharing an edge share the clipped vertex."""
+    u0, v0, u1, v1 = box
+    for axis, bound, keep_below in ((0, u0, False), (1, v0, False), (0, u1, True), (1, v1, True)):
+        if len(uv) == 0:
+            break
+        d = (bound - uv[:, axis]) if keep_below else (uv[:, axis] - bound)
+        out_p, out_a = [], []
+        n = len(uv)
+        for i in range(n):
+            j = (i + 1) % n
+            if d[i] >= 0.0:
+                out_p.append(uv[i])
+                out_a.append(attrs[i])
+            if (d[i] >= 0.0) != (d[j] >= 0.0):
+                p, a = _lerp_canonical(uv[i], uv[j], attrs[i], attrs[j], d[i], d[j])
+                p[axis] = bound
+                out_p.append(p)
+                out_a.append(a)
+        uv = np.array(out_p).reshape(-1, 2)
+        attrs = np.array(out_a).reshape(-1, attrs.shape[1])
+    return uv, attrs
+
+
 # ---------------------------------------------------------------------------
 # shadows on the ground
 
@@ -244,6 +276,65 @@ def ground_shadow_polygon(lo, hi, Ps, square: np.ndarray) -> np.ndarray:
 
 
 _PAIR_I, _PAIR_J = np.triu_indices(8, k=1)
+_BOX_BITS = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0],
+                      [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1]], dtype=np.float64)
+
+
+def ground_shadow_polygons(lo: np.ndarray, hi: np.ndarray, Ps, square: np.ndarray) -> list[np.ndarray]:
+    """ground_shadow_polygon for n boxes at once (lo, hi of shape (n, 3)).
+
+    The common case is vectorised: a light strictly above a box casts the convex hull of its
+    vertices' shadow points (eq. 5), whose corners are the vertices on the cone's facets,
+    taken in angular order; when that hull lies inside the ground square it is the answer.
+    Every other box (a light level with or below a vertex, a shadow reaching past the ground's
+    edge) takes the general path."""
+    Ps = np.asarray(Ps, dtype=np.float64)
+    zs = Ps[2]
+    n = len(lo)
+    out: list[np.ndarray] = [np.empty((0, 2))] * n
+    if zs <= 0.0 or n == 0:
+        return out
+    lo = lo.copy()
+    lo[:, 2] = np.maximum(lo[:, 2], 0.0)
+    cand = np.flatnonzero(hi[:, 2] > 0.0)
+    fast = cand[hi[cand, 2] < zs]
+    slow = set(cand[hi[cand, 2] >= zs].tolist())
+    if len(fast):
+        v = lo[fast, None, :] + _BOX_BITS[None] * (hi - lo)[fast, None, :] - Ps   # (m, 8, 3)
+        a, b = v[:, _PAIR_I], v[:, _PAIR_J]                                       # (m, 28, 3)
+        nrm = np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
+                        a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
+                        a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], axis=-1)
+        vlen = np.sqrt(np.sum(v * v, axis=-1))                                   # (m, 8)
+        nl = np.sqrt(np.sum(nrm * nrm, axis=-1))                                 # (m, 28)
+        ok = nl > 1e-12 * vlen[:, _PAIR_I] * vlen[:, _PAIR_J]
+        sgn = np.einsum("mkd,mpd->mkp", v, nrm)                                  # (m, 8, 28)
+        tol = 1e-12 * nl[:, None, :] * vlen[:, :, None]
+        facet = ok & (np.all(sgn >= -tol, axis=1) | np.all(sgn <= tol, axis=1))  # (m, 28)
+        member = np.zeros((len(fast), 8), dtype=bool)
+        for p in range(28):
+            member[:, _PAIR_I[p]] |= facet[:, p]
+            member[:, _PAIR_J[p]] |= facet[:, p]
+        G = Ps[:2] + zs * v[..., :2] / (-v[..., 2:3])                             # (m, 8, 2)
+        cnt = member.sum(axis=1)
+        centre = np.sum(G * member[..., None], axis=1) / np.maximum(cnt, 1)[:, None]
+        ang = np.arctan2(G[..., 1] - centre[:, 1:2], G[..., 0] - centre[:, 0:1])
+        order = np.argsort(np.where(member, ang, np.inf), axis=1)
+        Gs = np.take_along_axis(G, order[..., None], axis=1)
+        xlo, ylo = square.min(axis=0)
+        xhi, yhi = square.max(axis=0)
+        inside = np.all(~member | ((G[..., 0] >= xlo) & (G[..., 0] <= xhi)
+                                   & (G[..., 1] >= ylo) & (G[..., 1] <= yhi)), axis=1)
+        for i, box in enumerate(fast):
+            if cnt[i] < 3:
+                continue
+            if inside[i]:
+                out[box] = Gs[i, :cnt[i]]
+            else:
+                slow.add(int(box))
+    for box in sorted(slow):
+        out[box] = ground_shadow_polygon(lo[box], hi[box], Ps, square)
+    return out
 
 
 def cone_facets(v: np.ndarray) -> np.ndarray:
@@ -271,11 +362,11 @@ def cone_facets(v: np.ndarray) -> np.ndarray:
 
 
 def length_unit(scene: Scene) -> float:
-    """A power of two near rho = |E|.  The kernels work in world units divided by it, so
-    scenes of any size (1e-30 .. 1e30) stay inside float32's range, and the division is exact
-    in binary floating point (the picture is scale-invariant bit for bit for powers of 2)."""
-    rho = math.hypot(*scene.camera.eye)
-    return math.ldexp(1.0, math.frexp(rho)[1])
+    """A power of two at or above the scene's largest coordinate (camera, light, cubes,
+    ground).  The kernels work in world units divided by it, so scenes of any size
+    (1e-30 .. 1e30) stay inside float32's range, and the division is exact in binary floating
+    point (the picture is scale-invariant bit for bit for powers of 2)."""
+    return math.ldexp(1.0, math.frexp(scene.extent())[1])
 
 
 def box_distance(lo, hi, p) -> float:

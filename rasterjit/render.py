@@ -154,12 +154,13 @@ def _rasterize(scene: Scene, g: geometry.FrameGeometry, shading: str, shadows: s
         kernels.raster_flat(s.ids, s.inv_z, s.intensity, *common, *_cast(ft, f.value), ft)
     elif shading in ("bilinear", "perspective"):
         persp = shading == "perspective"
-        vI = f.vI * f.viz[:, None] if persp else f.vI
+        vI = f.vIz if persp else f.vI
         kernels.raster_gouraud(s.ids, s.inv_z, s.intensity, vx, vy, *_cast(ft, vI), f.start, f.r0,
                                f.r1, plane, f.poly_id, persp, ft)
     else:
+        n_dot_r = np.sum(f.normal * (g.light - f.anchor), axis=1)
         kernels.raster_exact(s.ids, s.inv_z, s.intensity, *common,
-                             *_cast(ft, f.normal, f.refl, g.eye, g.light, g.ray0, g.ray_u, g.ray_v), ft)
+                             *_cast(ft, n_dot_r, f.refl, g.eye, g.light, g.ray0, g.ray_u, g.ray_v), ft)
     stages.append({"flat": "raster_flat", "exact": "raster_exact"}.get(shading, "raster_gouraud"))
     if shadows == "exact":
         if len(scene.cubes):
@@ -191,6 +192,8 @@ def _post(scene: Scene, g: geometry.FrameGeometry, s: _Surfaces, rgb: np.ndarray
         rgb[surface] = colors[idx[s.ids[surface]]]
         return (math.nan, math.nan)
     lo, hi = kernels.intensity_range(s.intensity, s.ids)
+    if not lo <= hi:  # surfaces were set up but none covers a sample
+        return (math.nan, math.nan)
     kernels.to_levels(s.intensity, s.ids, lo, hi, float(scene.screen.floor), rgb, ft)
     stages.append("post")
     return (float(lo) / g.unit ** 2, float(hi) / g.unit ** 2)

@@ -27,6 +27,8 @@ __all__ = [
 MAX_PIXELS_SIDE = 16384
 #: Largest accepted magnitude of a coordinate or length (keeps every square finite).
 MAX_LENGTH = 1e100
+#: Smallest accepted size of a whole scene: its largest coordinate (keeps 1/r^2 finite).
+MIN_EXTENT = 1e-100
 
 
 class SceneError(ValueError):
@@ -244,10 +246,25 @@ class Scene:
                 raise SceneError(f"cube[{i}] must be a Cube, got {c!r}")
             renamed.append(c if c.name == f"cube[{i}]" else dataclasses.replace(c, name=f"cube[{i}]"))
         object.__setattr__(self, "cubes", tuple(renamed))
+        extent = self.extent()
+        if extent < MIN_EXTENT:
+            raise SceneError(f"the scene is too small: its largest coordinate is {extent!r}, "
+                             f"at least {MIN_EXTENT:g} is needed")
         for i, c in enumerate(self.cubes, start=1):
             if c.contains(self.camera.eye):
                 raise SceneError(f"camera.eye {list(self.camera.eye)} is inside cube[{i}] "
                                  f"(corner {list(c.corner)}, size {list(c.size)})")
+
+    def extent(self) -> float:
+        """The largest magnitude of any coordinate of the camera, light, cubes and ground."""
+        big = [abs(c) for c in self.camera.eye]
+        if self.light is not None:
+            big += [abs(c) for c in self.light.position]
+        for c in self.cubes:
+            big += [abs(x) for x in c.corner] + [abs(x) for x in c.far_corner]
+        if self.ground is not None:
+            big += [abs(x) + self.ground.size / 2 for x in self.ground.center]
+        return max(big)
 
     def with_size(self, width: int, height: int) -> "Scene":
         """The same scene on a ``width`` x ``height`` screen."""

@@ -9,7 +9,7 @@ import rasterjit as rj
 from rasterjit.frame import rgb_to_rgb565
 from rasterjit.kernels import to_levels
 
-from conftest import run_cli
+from helpers import run_cli
 
 
 def _count(rgb, color):

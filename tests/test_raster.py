@@ -8,7 +8,7 @@ import rasterjit as rj
 from rasterjit import geometry
 from rasterjit.kernels import fill_flat
 
-from conftest import with_scale
+from helpers import with_scale
 
 
 def _coverage(tris: np.ndarray, H: int, W: int) -> np.ndarray:

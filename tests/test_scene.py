@@ -6,7 +6,7 @@ import pytest
 import rasterjit as rj
 from rasterjit.scene import parse_size, scene_from_dict
 
-from conftest import run_cli
+from helpers import run_cli
 
 GOOD = {
     "camera": {"eye": [200, 200, 200], "focal": 100},
@@ -88,6 +88,14 @@ def test_bad_values_name_field_and_value(path, value, message):
     with pytest.raises(rj.SceneError) as e:
         scene_from_dict(_with(path, value))
     assert message in str(e.value)
+
+
+def test_a_scene_smaller_than_1e_100_is_rejected():
+    with pytest.raises(rj.SceneError, match="the scene is too small: its largest coordinate is 1e-101"):
+        scene_from_dict({"camera": {"eye": [1e-101, 0, 1e-120]}})
+    # tiny coordinates inside a scene of ordinary size are fine
+    s = scene_from_dict({"camera": {"eye": [1e-300, 200, 200]}, "light": {"position": [0, 0, 1e-300]}})
+    assert s.light.position[2] == 1e-300
 
 
 def test_second_cube_is_named_by_its_number():

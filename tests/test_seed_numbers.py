@@ -9,7 +9,7 @@ import rasterjit as rj
 from rasterjit import pipeline as pl
 from rasterjit.info import describe
 
-from conftest import run_cli
+from helpers import run_cli
 
 SQ2, SQ3, SQ6 = math.sqrt(2), math.sqrt(3), math.sqrt(6)
 EXPECTED_T = np.array([

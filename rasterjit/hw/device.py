@@ -11,7 +11,7 @@ or HELLO.
 from __future__ import annotations
 
 import struct
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable, Protocol
 
 import numpy as np
@@ -32,14 +32,13 @@ def cobs_decode_lenient(raw: bytes) -> tuple[bytes, bool]:
     """COBS-decode as a byte-at-a-time receiver does: a truncated last block keeps
     the bytes that arrived; returns ``(body, complete)`` (PROTOCOL section 2.3)."""
     out = bytearray()
-    i, n = 0, len(raw)
+    i, n, prev_code = 0, len(raw), None
     while i < n:
         code = raw[i]
-        if i:
-            if raw[last] != 0xFF:
-                out.append(0)
-        last = i
+        if prev_code is not None and prev_code != 0xFF:
+            out.append(0)
         out += raw[i + 1:i + code]
+        prev_code = code
         i += code
     return bytes(out), i == n
 

@@ -14,8 +14,8 @@ import os
 import struct
 import time
 from collections import deque
-from dataclasses import asdict, dataclass, field
-from typing import Any, Iterable
+from dataclasses import asdict, dataclass
+from typing import Any
 
 import numpy as np
 
@@ -114,15 +114,19 @@ def plan_frame(frame: np.ndarray, reference: np.ndarray | None, max_payload: int
     Returns ``(payloads, rect count, changed pixels)``.  Each payload is at most
     ``max_payload`` bytes and the smaller of raw and qoi565; the update is the
     cheaper of the changed rectangles and the whole frame (PROTOCOL section 7)."""
-    full = _plan_rects(frame, [(0, 0, frame.shape[1], frame.shape[0])], max_payload, allow_qoi)
+    whole = [(0, 0, frame.shape[1], frame.shape[0])]
     if reference is None:
-        return full, 1, frame.size
+        return _plan_rects(frame, whole, max_payload, allow_qoi), 1, frame.size
     mask = frame != reference
+    changed = int(mask.sum())
     rects = dirty_rects(mask)
     delta = _plan_rects(frame, rects, max_payload, allow_qoi)
+    if changed < frame.size // 16:   # a small change: the whole frame cannot be cheaper in practice
+        return delta, len(rects), changed
+    full = _plan_rects(frame, whole, max_payload, allow_qoi)
     if _payload_cost(delta) <= _payload_cost(full):
-        return delta, len(rects), int(mask.sum())
-    return full, 1, int(mask.sum())
+        return delta, len(rects), changed
+    return full, 1, changed
 
 
 def _payload_cost(payloads: list[bytes]) -> int:
@@ -148,6 +152,9 @@ def wire_size(ptype: int, payload: bytes) -> int:
     return len(P.frame(P.build_body(ptype, 0, payload)))
 
 
+_POLL = 0.01   # serial read timeout; _receive loops until its own deadline
+
+
 class _Reset(Exception):
     """Internal: the device rebooted (HELLO or a new boot id)."""
 
@@ -171,6 +178,8 @@ class Display:
             raise ValueError(f"timeout must be > 0 s, got {timeout}")
         if codings not in ("auto", "raw"):
             raise ValueError(f"codings must be 'auto' or 'raw', got {codings!r}")
+        if packet_size is not None and not 64 <= packet_size <= 65000:
+            raise ValueError(f"packet size must be 64..65000 bytes, got {packet_size}")
         self.url = url
         self.timeout = timeout
         self.allow_qoi = codings == "auto"
@@ -195,6 +204,7 @@ class Display:
             self.ser.close()
             raise
         self.packet_size = self._initial_packet_size()
+        list(split_rect(np.zeros((1, 1), np.uint16), 64))   # load the JIT-compiled coder now
 
     # -- public -------------------------------------------------------------
     @property
@@ -247,10 +257,9 @@ class Display:
             answer_by = min(deadline, time.monotonic() + 0.25)
             while time.monotonic() < answer_by:
                 for ptype, _, payload in self._receive(answer_by):
-                    if ptype == P.T_HELLO:
-                        hello = P.parse_hello(payload)
-                        if hello.nonce == nonce and not hello.booted:
-                            return self._accept(hello)
+                    hello = _hello_or_none(ptype, payload)
+                    if hello is not None and hello.nonce == nonce and not hello.booted:
+                        return self._accept(hello)
         raise LinkTimeout(f"no handshake from the device at {self.url} within {self.timeout:g} s "
                           f"(is the board or the emulator running, and the baud rate right?)")
 
@@ -266,12 +275,9 @@ class Display:
             self.allow_qoi = False
 
     def _initial_packet_size(self) -> int:
+        """The device's maximum, or the caller's fixed size if that is smaller."""
         top = self.hello.max_payload
-        if self._fixed_packet is not None:
-            if not 2 * 1 + P.RECT_HEADER <= self._fixed_packet:
-                raise ValueError(f"packet size {self._fixed_packet} is too small")
-            return min(self._fixed_packet, top)
-        return top
+        return top if self._fixed_packet is None else min(self._fixed_packet, top)
 
     def _adapt_packet_size(self, s: FrameStats) -> None:
         """Shorter packets on a lossy link, back up to the device's maximum on a clean one."""
@@ -309,6 +315,7 @@ class Display:
         queue = deque(packets)
         inflight: dict[int, _Inflight] = {}
         retx: deque[int] = deque()
+        self._unanswered = 0
         last_progress = time.monotonic()
         done = False
         while not done:
@@ -330,17 +337,21 @@ class Display:
             done = not queue and not inflight and self._frames_done == self._frame_id
 
     def _send_ready(self, queue, inflight, retx, stats: FrameStats) -> None:
+        """Resend what was lost, then fill the credit window; one write for all of it."""
+        out: list[bytes] = []
         while retx:
             seq = retx.popleft()
             if seq in inflight:
-                self._send(seq, inflight[seq], stats, again=True)
+                out.append(self._send(seq, inflight[seq], stats, again=True))
         while queue and len(inflight) < self.window and self._in_window(inflight):
             ptype, payload = queue.popleft()
             seq = self._next_seq
             self._next_seq = (seq + 1) & 0xFFFF
             item = _Inflight(ptype, payload, P.frame(P.build_body(ptype, seq, payload)), 0, 0.0, 0)
             inflight[seq] = item
-            self._send(seq, item, stats, again=False)
+            out.append(self._send(seq, item, stats, again=False))
+        if out:
+            self._write(b"".join(out))
 
     def _in_window(self, inflight: dict[int, _Inflight]) -> bool:
         if not inflight:
@@ -348,7 +359,8 @@ class Display:
         oldest = min(inflight, key=lambda s: (s - self._next_seq) & 0xFFFF)
         return (self._next_seq - oldest) & 0xFFFF < self.window
 
-    def _send(self, seq: int, item: _Inflight, stats: FrameStats, again: bool) -> None:
+    def _send(self, seq: int, item: _Inflight, stats: FrameStats, again: bool) -> bytes:
+        """Account for one (re)transmission; returns its wire bytes."""
         self._order += 1
         item.order = self._order
         self._orders[seq] = self._order
@@ -356,11 +368,11 @@ class Display:
         item.tries += 1
         if item.tries > 64:
             raise LinkError(f"packet {seq} to {self.url} was lost 64 times; giving up")
-        self._write(item.wire)
         self._unanswered += 1
         stats.wire_bytes += len(item.wire)
         stats.packets += 1
         stats.retransmits += again
+        return item.wire
 
     def _resend_unanswered(self, inflight, retx) -> None:
         """Every frame sent has been answered (ACK/NAK, one each) yet some packets are
@@ -376,20 +388,25 @@ class Display:
     def _on_timeout(self, inflight, retx, stats: FrameStats, now: float) -> None:
         """RTO expired: resend what is overdue (oldest first) and back off."""
         stats.timeouts += 1
-        overdue = sorted((i.order, s) for s, i in inflight.items() if now - i.sent_at >= self._rto * 0.99)
+        self._unanswered = 0   # what is still out is lost or answered: count afresh
+        overdue = sorted((i.order, s) for s, i in inflight.items()
+                         if now - i.sent_at >= self._rto * 0.99 and s not in retx)
         retx.extend(s for _, s in overdue)
         self._rto = min(2.0, self._rto * 2)
 
     def _on_response(self, ptype: int, payload: bytes, inflight, retx, stats: FrameStats) -> bool:
         """Handle one packet from the device; True if it acknowledged something new."""
         if ptype == P.T_HELLO:
-            hello = P.parse_hello(payload)
-            if hello.booted or hello.boot_id != self.hello.boot_id:
+            hello = _hello_or_none(ptype, payload)
+            if hello is not None and (hello.booted or hello.boot_id != self.hello.boot_id):
                 raise _Reset()
             return False
         if ptype not in (P.T_ACK, P.T_NAK):
             return False
-        ack = P.parse_ack(payload)
+        try:
+            ack = P.parse_ack(payload)
+        except P.PacketError:
+            return False   # a good CRC around a bad length: not from a device of this version
         if ack.boot_id != self.hello.boot_id:
             raise _Reset()
         if ptype == P.T_NAK:
@@ -397,7 +414,8 @@ class Display:
             self._check_rejection(ack, inflight)
         self._frames_done = ack.frames_done
         progress = self._drop_acked(ack, inflight)
-        self._find_holes(self._orders.get(ack.seq), inflight, retx)
+        if ptype == P.T_ACK or ack.extra > 3:   # reasons 1-3 answer no particular packet
+            self._find_holes(self._orders.get(ack.seq), inflight, retx)
         return progress
 
     def _check_rejection(self, ack: P.Ack, inflight) -> None:
@@ -412,7 +430,14 @@ class Display:
             item = inflight.pop(s)
             if item.tries == 1:
                 self._rtt_sample(now - item.sent_at)
+        if done:
+            self._rto = self._base_rto()   # progress ends any backoff
         return bool(done)
+
+    def _base_rto(self) -> float:
+        if self._srtt is None:
+            return 1.0
+        return min(2.0, max(0.03, self._srtt + 4 * self._rttvar))
 
     def _find_holes(self, order: int | None, inflight, retx) -> None:
         """The link is FIFO: unacknowledged packets sent before the one the device just
@@ -428,7 +453,7 @@ class Display:
         else:
             self._rttvar = 0.75 * self._rttvar + 0.25 * abs(self._srtt - rtt)
             self._srtt = 0.875 * self._srtt + 0.125 * rtt
-        self._rto = min(2.0, max(0.03, self._srtt + 4 * self._rttvar))
+        self._rto = self._base_rto()
 
     # -- I/O --------------------------------------------------------------------
     def _write(self, data: bytes) -> None:
@@ -450,7 +475,8 @@ class Display:
             if remaining <= 0:
                 return got
             try:
-                self.ser.timeout = remaining
+                if self.ser.timeout != _POLL:
+                    self.ser.timeout = _POLL   # fixed: re-setting it costs a tcsetattr a call
                 data = self.ser.read(max(1, self.ser.in_waiting))
             except (OSError, serial.SerialException) as e:
                 raise LinkError(f"reading from {self.url} failed: {e}") from None
@@ -472,10 +498,23 @@ class Display:
         t.frame = s.frame
 
 
-def _open(url: str, baudrate: int, timeout: float):
-    import serial
+def _hello_or_none(ptype: int, payload: bytes) -> P.Hello | None:
+    """The HELLO in a packet, or None if it is not a well-formed one."""
+    if ptype != P.T_HELLO:
+        return None
     try:
-        return serial.serial_for_url(url, baudrate=baudrate, timeout=timeout, write_timeout=timeout)
+        return P.parse_hello(payload)
+    except P.PacketError:
+        return None
+
+
+def _open(url: str, baudrate: int, timeout: float):
+    """serial_for_url with read and write timeouts (rfc2217:// has no write timeout:
+    there TCP's own buffering bounds a write)."""
+    import serial
+    extra = {} if url.lower().startswith("rfc2217://") else {"write_timeout": timeout}
+    try:
+        return serial.serial_for_url(url, baudrate=baudrate, timeout=_POLL, **extra)
     except ValueError as e:
         raise ValueError(f"bad port URL {url!r}: {e}") from None
     except serial.SerialException as e:

@@ -14,10 +14,9 @@ import os
 import select
 import signal
 import socket
-import sys
 import time
 import tty
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
@@ -43,23 +42,28 @@ class FaultConfig:
 
 
 class Pacer:
-    """Token bucket: lets ``rate`` bytes a second through (``rate <= 0``: unpaced)."""
+    """Lets ``rate`` bytes a second through, as a UART would (``rate <= 0``: unpaced).
+
+    Bytes that the host wrote at once arrive one after the other: a chunk of ``n``
+    bytes is complete ``n / rate`` seconds after the previous one, or after the
+    moment the line was last seen idle (PROTOCOL section 8)."""
 
     def __init__(self, rate: float) -> None:
         self.rate = rate
         self._next = time.monotonic()
 
     def chunk(self) -> int:
-        """How many bytes to read at once (about 2 ms of link time)."""
-        return 4096 if self.rate <= 0 else max(1, int(self.rate * 0.002))
+        """How many bytes to take at once (about 0.5 ms of link time)."""
+        return 4096 if self.rate <= 0 else max(1, int(self.rate * 0.0005))
 
-    def consumed(self, n: int) -> None:
-        """Account for ``n`` bytes just read and sleep until the link would have carried them."""
+    def idle(self) -> None:
+        """Nothing was waiting: the next byte starts arriving now."""
+        self._next = max(self._next, time.monotonic())
+
+    def arrive(self, n: int) -> None:
+        """Wait until ``n`` more bytes have come down the line."""
         if self.rate <= 0:
             return
-        now = time.monotonic()
-        if self._next < now - 0.002:  # the line was idle: no saved-up credit
-            self._next = now
         self._next += n / self.rate
         delay = self._next - time.monotonic()
         if delay > 0:
@@ -126,6 +130,7 @@ class Emulator:
         self.snapshot = Path(snapshot) if snapshot else None
         self.stats_json = Path(stats_json) if stats_json else None
         self.bytes_in = 0
+        self._out = bytearray()
         self._write: Callable[[bytes], None] = lambda b: None
         self._boots = 1
         self.device = self._make_core(core)
@@ -133,6 +138,7 @@ class Emulator:
 
     def _make_core(self, core: str):
         if core == "python":
+            _warm_up_decoder()
             return Device(self.config, self.lcd, self._tx, on_frame=self._frame_done, boot_id=self._boot_id())
         if core == "c":
             from .cdevice import CDevice
@@ -143,7 +149,13 @@ class Emulator:
         return (os.getpid() << 8 | self._boots) & 0xFFFFFFFF
 
     def _tx(self, data: bytes) -> None:
-        self._write(data)
+        self._out += data
+
+    def _flush(self) -> None:
+        """Send the device's answers to the last chunk in one write."""
+        if self._out:
+            data, self._out = bytes(self._out), bytearray()
+            self._write(data)
 
     # -- device events ---------------------------------------------------------
     def _frame_done(self, frame_id: int) -> None:
@@ -208,18 +220,22 @@ class Emulator:
         """Ask the serving loop to end."""
         self._stop = True
 
-    def _pump(self, read: Callable[[int], bytes], fd) -> bool:
+    def _pump(self, read: Callable[[int], bytes | None], fd) -> bool:
         """Read one chunk when ready; False when the peer went away."""
-        ready, _, _ = select.select([fd], [], [], 0.1)
+        ready, _, _ = select.select([fd], [], [], 0)
         if not ready:
-            return True
+            ready, _, _ = select.select([fd], [], [], 0.1)
+            if not ready:
+                return True
+            self.pacer.idle()
         data = read(self.pacer.chunk())
         if data is None:
             return True
         if not data:
             return False
+        self.pacer.arrive(len(data))
         self.receive(data)
-        self.pacer.consumed(len(data))
+        self._flush()
         return True
 
     def serve_pty(self, announce: Callable[[str], None]) -> None:
@@ -266,6 +282,12 @@ class Emulator:
         finally:
             self._write = lambda b: None
             conn.close()
+
+
+def _warm_up_decoder() -> None:
+    """Load the JIT-compiled qoi565 decoder now, not while the host waits for an answer."""
+    from .coding import _qoi_decode
+    _qoi_decode(np.frombuffer(b"\xc0", np.uint8), np.empty(1, np.uint16))
 
 
 def _write_all(fd: int, data: bytes, patience: float = 0.5) -> None:

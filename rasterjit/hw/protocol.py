@@ -56,33 +56,16 @@ class PacketError(ValueError):
 
 
 def cobs_encode(data: bytes) -> bytes:
-    """Consistent Overhead Byte Stuffing of ``data`` (no trailing delimiter)."""
+    """Consistent Overhead Byte Stuffing of ``data`` (no trailing delimiter; PROTOCOL 2.1)."""
     out = bytearray()
-    for block in _cobs_blocks(data):
-        out.append(len(block) + 1)
-        out += block
+    for part in bytes(data).split(b"\x00"):
+        while len(part) >= 254:
+            out.append(0xFF)
+            out += part[:254]
+            part = part[254:]
+        out.append(len(part) + 1)
+        out += part
     return bytes(out)
-
-
-def _cobs_blocks(data: bytes):
-    """Split ``data`` at zeros into COBS blocks of at most 254 bytes."""
-    start, n = 0, len(data)
-    while True:
-        z = data.find(b"\x00", start, min(n, start + 254))
-        if z < 0:
-            end = min(n, start + 254)
-            yield data[start:end]
-            if end == n:
-                if end - start == 254:
-                    yield b""
-                return
-            start = end
-            continue
-        yield data[start:z]
-        start = z + 1
-        if start == n:
-            yield b""
-            return
 
 
 def cobs_decode(data: bytes) -> bytes:

@@ -180,11 +180,13 @@ def raster_gouraud(ids, inv_z, intensity, vx, vy, vI, start, r0, r1, plane, poly
 
 @njit(parallel=PARALLEL, cache=CACHE)
 def raster_exact(ids, inv_z, intensity, vx, vy, start, r0, r1, plane, poly_id,
-                 normal, refl, eye, light, ray0, ray_u, ray_v, ft):
+                 n_dot_r, refl, eye, light, ray0, ray_u, ray_v, ft):
     """Exact diffuse shading: at the surface point under every pixel centre,
     I_c = K_c cos(phi) / |r|^2 with r = P_s - P (seed eq. 3), 0 where the face turns away.
     The surface point is P = E + z_v (ray0 + ray_u u + ray_v v): the pixel's ray in world
-    coordinates scaled by the depth from the polygon's plane."""
+    coordinates scaled by the depth from the polygon's plane.  n . r is the same at every
+    point of a plane, so it comes per polygon (n_dot_r[f] = n . (P_s - P_0), unit n): a face
+    edge-on to the light is unlit exactly, not by the rounding of each pixel."""
     H, W = ids.shape
     n = len(poly_id)
     half = ft(0.5)
@@ -203,7 +205,7 @@ def raster_exact(ids, inv_z, intensity, vx, vy, start, r0, r1, plane, poly_id,
                 c0, c1 = col_range(xl, xr, W)
                 A = plane[f, 0]
                 B = plane[f, 1] * yc + plane[f, 2]
-                nx, ny, nz = normal[f, 0], normal[f, 1], normal[f, 2]
+                nr = n_dot_r[f]
                 k0, k1, k2 = refl[f, 0], refl[f, 1], refl[f, 2]
                 rx0 = ray0[0] + ray_v[0] * yc
                 ry0 = ray0[1] + ray_v[1] * yc
@@ -219,7 +221,6 @@ def raster_exact(ids, inv_z, intensity, vx, vy, start, r0, r1, plane, poly_id,
                         lx = light[0] - (eye[0] + z * (rx0 + ray_u[0] * xc))
                         ly = light[1] - (eye[1] + z * (ry0 + ray_u[1] * xc))
                         lz = light[2] - (eye[2] + z * (rz0 + ray_u[2] * xc))
-                        nr = nx * lx + ny * ly + nz * lz
                         g = zero
                         if nr > zero:
                             d2 = lx * lx + ly * ly + lz * lz
