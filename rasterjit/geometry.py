@@ -44,7 +44,8 @@ class Polygons:
     plane: np.ndarray       # (n, 3) 1/z_v = A u + B v + C (normalised units)
     poly_id: np.ndarray     # (n,) value for Frame.ids: 0 ground, k cube
     vI: np.ndarray          # (nv, 3) diffuse value at each vertex (normalised units)
-    vIz: np.ndarray         # (nv, 3) the same divided by z_v (perspective interpolation)
+    vIz: np.ndarray         # (nv, 3) the same divided by z_v, times pscale (perspective)
+    pscale: np.ndarray      # (n,) z_v of the polygon's nearest vertex: keeps vIz in range
     viz: np.ndarray         # (nv,) 1/z_v at each vertex
     value: np.ndarray       # (n, 3) diffuse value at the face's centre (flat shading)
     normal: np.ndarray      # (n, 3) outward world normal
@@ -293,13 +294,15 @@ class _PolygonBuilder:
         n = len(counts)
         start = np.zeros(n + 1, dtype=np.int64)
         np.cumsum(counts, out=start[1:])
+        pscale = 1.0 / np.maximum.reduceat(viz, start[:-1]) if n else np.empty(0)
+        vIz = vIz * np.repeat(pscale, counts)[:, None]
         H = self.cam.H
         r0 = np.clip(np.ceil(ylo - 0.5), 0, H).astype(np.int64)
         r1 = np.clip(np.ceil(yhi - 0.5), 0, H).astype(np.int64)
         plane = self.cam.depth_plane(normal, anchor) if n else np.empty((0, 3))
         return Polygons(
             vx=np.ascontiguousarray(uv[:, 0]), vy=np.ascontiguousarray(uv[:, 1]), start=start,
-            r0=r0, r1=r1, plane=np.ascontiguousarray(plane), poly_id=ids, vI=vI, vIz=vIz, viz=viz,
+            r0=r0, r1=r1, plane=np.ascontiguousarray(plane), poly_id=ids, vI=vI, vIz=vIz, pscale=pscale, viz=viz,
             value=value, normal=normal, refl=refl, anchor=anchor)
 
 

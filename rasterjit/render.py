@@ -156,7 +156,7 @@ def _rasterize(scene: Scene, g: geometry.FrameGeometry, shading: str, shadows: s
         persp = shading == "perspective"
         vI = f.vIz if persp else f.vI
         kernels.raster_gouraud(s.ids, s.inv_z, s.intensity, vx, vy, *_cast(ft, vI), f.start, f.r0,
-                               f.r1, plane, f.poly_id, persp, ft)
+                               f.r1, plane, f.poly_id, persp, *_cast(ft, f.pscale), ft)
     else:
         n_dot_r = np.sum(f.normal * (g.light - f.anchor), axis=1)
         kernels.raster_exact(s.ids, s.inv_z, s.intensity, *common,

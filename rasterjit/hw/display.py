@@ -190,8 +190,7 @@ class Display:
         self._order = 0
         self._frame_id = 0
         self._frames_done = 0
-        self._unanswered = 0
-        self._orders: dict[int, int] = {}
+        self._outstanding: deque[tuple[int, int]] = deque()   # (seq, order) not yet answered
         self._srtt: float | None = None
         self._rttvar = 0.0
         self._rto = 1.0
@@ -308,14 +307,13 @@ class Display:
                     raise LinkError(f"device at {self.url} keeps resetting (8 resets during one frame)")
                 self.reference = None
                 self._handshake()
-                self._unanswered = 0
+                self._outstanding.clear()
 
     def _transfer(self, packets: list[tuple[int, bytes]], stats: FrameStats) -> None:
         """Selective repeat in a credit window until the device reports the frame done."""
         queue = deque(packets)
         inflight: dict[int, _Inflight] = {}
         retx: deque[int] = deque()
-        self._unanswered = 0
         last_progress = time.monotonic()
         done = False
         while not done:
@@ -330,10 +328,8 @@ class Display:
                 self._on_timeout(inflight, retx, stats, now)
                 continue
             for ptype, _, payload in responses:
-                self._unanswered = max(0, self._unanswered - 1)
                 if self._on_response(ptype, payload, inflight, retx, stats):
                     last_progress = time.monotonic()
-            self._resend_unanswered(inflight, retx)
             done = not queue and not inflight and self._frames_done == self._frame_id
 
     def _send_ready(self, queue, inflight, retx, stats: FrameStats) -> None:
@@ -363,22 +359,15 @@ class Display:
         """Account for one (re)transmission; returns its wire bytes."""
         self._order += 1
         item.order = self._order
-        self._orders[seq] = self._order
+        self._outstanding.append((seq, self._order))
         item.sent_at = time.monotonic()
         item.tries += 1
         if item.tries > 64:
             raise LinkError(f"packet {seq} to {self.url} was lost 64 times; giving up")
-        self._unanswered += 1
         stats.wire_bytes += len(item.wire)
         stats.packets += 1
         stats.retransmits += again
         return item.wire
-
-    def _resend_unanswered(self, inflight, retx) -> None:
-        """Every frame sent has been answered (ACK/NAK, one each) yet some packets are
-        unacknowledged: they were damaged (their NAK came back); resend them now."""
-        if self._unanswered == 0 and inflight and not retx:
-            retx.extend(s for _, s in sorted((i.order, s) for s, i in inflight.items()))
 
     def _wait_deadline(self, inflight: dict[int, _Inflight]) -> float:
         if not inflight:
@@ -388,7 +377,7 @@ class Display:
     def _on_timeout(self, inflight, retx, stats: FrameStats, now: float) -> None:
         """RTO expired: resend what is overdue (oldest first) and back off."""
         stats.timeouts += 1
-        self._unanswered = 0   # what is still out is lost or answered: count afresh
+        self._outstanding.clear()   # what is still out is lost or answered: match afresh
         overdue = sorted((i.order, s) for s, i in inflight.items()
                          if now - i.sent_at >= self._rto * 0.99 and s not in retx)
         retx.extend(s for _, s in overdue)
@@ -414,8 +403,10 @@ class Display:
             self._check_rejection(ack, inflight)
         self._frames_done = ack.frames_done
         progress = self._drop_acked(ack, inflight)
-        if ptype == P.T_ACK or ack.extra > 3:   # reasons 1-3 answer no particular packet
-            self._find_holes(self._orders.get(ack.seq), inflight, retx)
+        if ptype == P.T_ACK or ack.extra > 3:
+            self._answered(ack.seq, inflight, retx)
+        else:                                   # reasons 1-3: the oldest transmission was damaged
+            self._answered(None, inflight, retx)
         return progress
 
     def _check_rejection(self, ack: P.Ack, inflight) -> None:
@@ -439,13 +430,22 @@ class Display:
             return 1.0
         return min(2.0, max(0.03, self._srtt + 4 * self._rttvar))
 
-    def _find_holes(self, order: int | None, inflight, retx) -> None:
-        """The link is FIFO: unacknowledged packets sent before the one the device just
-        answered (send ``order``) were lost; queue them for retransmission."""
-        if order is None:
-            return
-        lost = sorted((i.order, s) for s, i in inflight.items() if i.order < order and s not in retx)
-        retx.extend(s for _, s in lost)
+    def _answered(self, seq: int | None, inflight, retx) -> None:
+        """Match an answer to the transmission it answers (the link is FIFO, one answer per
+        frame; PROTOCOL 7.3): transmissions before it drew no answer and were lost, a
+        NAK for damage (``seq`` None) answers the oldest one.  Resend those now."""
+        out = self._outstanding
+        if seq is not None and not any(s == seq for s, _ in out):
+            return   # an answer to a transmission already written off
+        while out:
+            s, order = out.popleft()
+            if seq is not None and s == seq:
+                return
+            item = inflight.get(s)
+            if item is not None and item.order == order and s not in retx:
+                retx.append(s)   # its latest transmission is lost or damaged
+            if seq is None:
+                return
 
     def _rtt_sample(self, rtt: float) -> None:
         if self._srtt is None:

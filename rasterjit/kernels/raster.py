@@ -131,12 +131,13 @@ def raster_flat(ids, inv_z, intensity, vx, vy, start, r0, r1, plane, poly_id, va
 
 @njit(parallel=PARALLEL, cache=CACHE)
 def raster_gouraud(ids, inv_z, intensity, vx, vy, vI, start, r0, r1, plane, poly_id,
-                   perspective, ft):
+                   perspective, pscale, ft):
     """Seed "Phase I" bilinear shading: the diffuse values vI (per vertex, 3 channels) are
     interpolated along the edges to the row, then along the span (vertex -> edges -> spans).
 
-    perspective: vI holds I/z_v at the vertices instead, and the interpolated value is divided
-    by the pixel's 1/z_v: the corner values interpolated perspective-correctly (linearly on
+    perspective: vI holds I/z_v at the vertices instead (times pscale[f], the polygon's nearest
+    z_v, so it stays in float32's range), and the interpolated value is divided by the pixel's
+    1/z_v (times pscale[f]): the corner values interpolated perspective-correctly (linearly on
     the surface, not on the screen)."""
     H, W = ids.shape
     n = len(poly_id)
@@ -172,7 +173,7 @@ def raster_gouraud(ids, inv_z, intensity, vx, vy, vI, start, r0, r1, plane, poly
                         ids[row, col] = pid
                         t = (xc - xl) * inv_w
                         t = min(max(t, ft(0.0)), one)
-                        s = one / iz if perspective else one
+                        s = one / (iz * pscale[f]) if perspective else one
                         intensity[row, col, 0] = (l0 + t * d0) * s
                         intensity[row, col, 1] = (l1 + t * d1) * s
                         intensity[row, col, 2] = (l2 + t * d2) * s
