@@ -138,12 +138,12 @@ def near_plane(scene: Scene, cam: Camera, unit: float) -> float:
     """A first near plane (normalised units): half the distance from the camera to the
     nearest surface, kept within [1e-12, 1e-3] rho so the projected coordinates stay finite
     (frustum_near narrows it once the screen scale is known)."""
-    rho = float(np.linalg.norm(cam.eye))
+    rho = math.hypot(*cam.eye)
     d = []
     if scene.cubes:
         lo, hi, _ = _cube_arrays(scene, unit)
         gap = np.maximum(np.maximum(lo - cam.eye, 0.0), cam.eye - hi)
-        d.append(float(np.sqrt(np.sum(gap * gap, axis=1)).min()))
+        d.append(float(pl.safe_norm(gap, axis=1).min()))
     if scene.ground is not None and cam.eye[2] > 0:
         d.append(float(cam.eye[2]))
     d_min = min(d) if d else rho
@@ -156,8 +156,7 @@ def frustum_near(near: float, cam: Camera) -> float:
     sqrt(1 + (x_p/D)^2 + (y_p/D)^2), and the screen's corners bound x_p and y_p."""
     a = cam.W / (2.0 * cam.scale * cam.D)
     b = cam.H / (2.0 * cam.scale * cam.D)
-    rho = float(np.linalg.norm(cam.eye))
-    return max(near / math.sqrt(1.0 + a * a + b * b), 1e-12 * rho)
+    return max(near / math.hypot(1.0, a, b), 1e-12 * math.hypot(*cam.eye))
 
 
 def fit_scale(points_v: np.ndarray, cam: Camera, near: float) -> float:

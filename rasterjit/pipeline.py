@@ -369,6 +369,15 @@ def length_unit(scene: Scene) -> float:
     return math.ldexp(1.0, math.frexp(scene.extent())[1])
 
 
+def safe_norm(v: np.ndarray, axis: int = -1) -> np.ndarray:
+    """Euclidean norm along `axis`, scaled first so tiny (1e-200) or huge vectors neither
+    underflow nor overflow when squared."""
+    v = np.asarray(v, dtype=np.float64)
+    m = np.max(np.abs(v), axis=axis, keepdims=True)
+    safe = np.where(m > 0.0, m, 1.0)
+    return (np.sqrt(np.sum((v / safe) ** 2, axis=axis, keepdims=True)) * m).squeeze(axis)
+
+
 def box_distance(lo, hi, p) -> float:
     """Euclidean distance from point p to the box [lo, hi] (0 inside)."""
     d = np.maximum(np.maximum(np.asarray(lo) - p, 0.0), np.asarray(p) - np.asarray(hi))

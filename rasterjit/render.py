@@ -27,6 +27,9 @@ MAX_SAMPLES = 1 << 27
 #: Frames with fewer samples than this run their kernels on one thread unless `threads` is
 #: given: waking a second thread costs more than it saves on an LCD-sized frame.
 SMALL_FRAME = 1 << 16
+#: Smallest camera-to-surface distance, relative to the scene's size, that float32 depth
+#: buffers resolve (1/z_v must stay below float32's 3.4e38).
+FLOAT32_CLEARANCE = 1e-34
 #: The accuracy reference: every choice at its most accurate.
 REFERENCE = dict(shading="exact", precision="float64", samples=16, lines="wu", shadows="exact")
 
@@ -94,6 +97,12 @@ def render(scene: Scene, shading: str = "bilinear", *, precision: str = "float64
         raise SceneError(f"samples={samples} at {W} x {H} needs {W * H * samples:,} samples; "
                          f"at most {MAX_SAMPLES:,} fit in memory")
     ft = PRECISIONS[precision]
+    if ft is np.float32:
+        gap, what = scene.clearance()
+        if gap < FLOAT32_CLEARANCE * scene.extent():
+            raise SceneError(f"precision='float32' cannot resolve the camera {gap!r} from {what} in a "
+                             f"scene of size {scene.extent()!r} (1/z_v exceeds float32's range); "
+                             f"use precision='float64'")
     stages: list[str] = []
     if threads is None and W * H * samples < SMALL_FRAME:
         threads = 1

@@ -29,6 +29,9 @@ MAX_PIXELS_SIDE = 16384
 MAX_LENGTH = 1e100
 #: Smallest accepted size of a whole scene: its largest coordinate (keeps 1/r^2 finite).
 MIN_EXTENT = 1e-100
+#: Smallest accepted distance from the camera to a surface, relative to the scene's size
+#: (closer, 1/z_v across the screen spans more than float64 can hold).
+MIN_CLEARANCE = 1e-150
 
 
 class SceneError(ValueError):
@@ -254,6 +257,23 @@ class Scene:
             if c.contains(self.camera.eye):
                 raise SceneError(f"camera.eye {list(self.camera.eye)} is inside cube[{i}] "
                                  f"(corner {list(c.corner)}, size {list(c.size)})")
+        gap, what = self.clearance()
+        if gap < MIN_CLEARANCE * extent:
+            raise SceneError(f"camera.eye {list(self.camera.eye)} is {gap!r} from {what}, closer than "
+                             f"{MIN_CLEARANCE:g} of the scene's size ({extent!r})")
+
+    def clearance(self) -> tuple[float, str]:
+        """The distance from the camera to the nearest cube or the ground plane (seen from
+        above), and which one it is."""
+        best, what = math.inf, "nothing"
+        for i, c in enumerate(self.cubes, start=1):
+            gap = [max(lo - e, 0.0, e - hi) for lo, e, hi in zip(c.corner, self.camera.eye, c.far_corner)]
+            d = math.hypot(*gap)
+            if d < best:
+                best, what = d, f"cube[{i}]"
+        if self.ground is not None and 0.0 < self.camera.eye[2] < best:
+            best, what = self.camera.eye[2], "the ground"
+        return best, what
 
     def extent(self) -> float:
         """The largest magnitude of any coordinate of the camera, light, cubes and ground."""

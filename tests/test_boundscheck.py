@@ -8,7 +8,8 @@ from pathlib import Path
 import rasterjit.kernels._config as kconfig
 
 HERE = Path(__file__).parent
-CHECKED = ["test_raster.py", "test_lines.py", "test_demo_and_frame.py", "test_exact_vs_reference.py"]
+CHECKED = ["test_raster.py", "test_lines.py", "test_demo_and_frame.py", "test_exact_vs_reference.py",
+           "test_extremes.py"]
 
 
 def test_kernel_tests_pass_with_bounds_checks(tmp_path):

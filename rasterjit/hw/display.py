@@ -20,6 +20,8 @@ from typing import Any
 import numpy as np
 
 from . import protocol as P
+from numba import njit
+
 from .coding import split_rect
 from .st7735 import rgb888_to_rgb565
 
@@ -78,33 +80,55 @@ def to_rgb565(frame: Any) -> np.ndarray:
                      f"or have rgb565(); got {a.dtype} array of shape {a.shape}")
 
 
-def _spans(cols: np.ndarray, gap: int) -> list[tuple[int, int]]:
-    """Runs of True in ``cols`` as ``[x0, x1)``, merging runs less than ``gap`` apart."""
-    idx = np.flatnonzero(cols)
-    if not idx.size:
-        return []
-    breaks = np.flatnonzero(np.diff(idx) > gap)
-    starts = np.concatenate([[idx[0]], idx[breaks + 1]])
-    ends = np.concatenate([idx[breaks], [idx[-1]]]) + 1
-    return list(zip(starts.tolist(), ends.tolist()))
+@njit(cache=True)
+def _dirty_rects(mask, band, gap, out):
+    """Numba core of :func:`dirty_rects`; fills ``out[k] = (x, y, w, h)``, returns k."""
+    height, width = mask.shape
+    k = 0
+    for y0 in range(0, height, band):
+        y1 = min(height, y0 + band)
+        band_start = k
+        x = 0
+        while x < width:
+            # next changed column of this band
+            while x < width and not mask[y0:y1, x].any():
+                x += 1
+            if x == width:
+                break
+            x0 = x
+            last = x
+            x += 1
+            while x < width and x - last <= gap:
+                if mask[y0:y1, x].any():
+                    last = x
+                x += 1
+            x1 = last + 1
+            top, bottom = y1, y0
+            for yy in range(y0, y1):
+                if mask[yy, x0:x1].any():
+                    top = min(top, yy)
+                    bottom = yy + 1
+            merged = False
+            for r in range(band_start):      # a rect above, ending where this one starts
+                if out[r, 0] == x0 and out[r, 2] == x1 - x0 and out[r, 1] + out[r, 3] == top:
+                    out[r, 3] = bottom - out[r, 1]
+                    merged = True
+                    break
+            if not merged:
+                out[k, 0], out[k, 1], out[k, 2], out[k, 3] = x0, top, x1 - x0, bottom - top
+                k += 1
+            x = x1
+    return k
 
 
 def dirty_rects(mask: np.ndarray, band: int = 8, gap: int = 12) -> list[tuple[int, int, int, int]]:
-    """Rectangles ``(x, y, w, h)`` covering every True of ``mask`` (PROTOCOL section 7):
-    column spans per band of rows, trimmed to their changed rows, merged downwards."""
-    rects: list[list[int]] = []
-    height = mask.shape[0]
-    for y0 in range(0, height, band):
-        sub = mask[y0:y0 + band]
-        for x0, x1 in _spans(sub.any(axis=0), gap):
-            rows = np.flatnonzero(sub[:, x0:x1].any(axis=1))
-            top, bottom = y0 + int(rows[0]), y0 + int(rows[-1]) + 1
-            prev = next((r for r in rects if r[0] == x0 and r[2] == x1 - x0 and r[1] + r[3] == top), None)
-            if prev is not None:
-                prev[3] = bottom - prev[1]
-            else:
-                rects.append([x0, top, x1 - x0, bottom - top])
-    return [tuple(r) for r in rects]  # type: ignore[misc]
+    """Rectangles ``(x, y, w, h)`` covering every True of ``mask`` (PROTOCOL section 7.1):
+    column spans per band of rows (merged when less than ``gap`` columns apart), trimmed
+    to their changed rows, joined with an equal-width rectangle right above."""
+    mask = np.ascontiguousarray(mask, dtype=np.bool_)
+    out = np.zeros((mask.shape[0] * (mask.shape[1] // 2 + 1) + 1, 4), np.int64)
+    n = _dirty_rects(mask, band, gap, out)
+    return [tuple(int(v) for v in r) for r in out[:n]]
 
 
 def plan_frame(frame: np.ndarray, reference: np.ndarray | None, max_payload: int,
@@ -203,7 +227,8 @@ class Display:
             self.ser.close()
             raise
         self.packet_size = self._initial_packet_size()
-        list(split_rect(np.zeros((1, 1), np.uint16), 64))   # load the JIT-compiled coder now
+        list(split_rect(np.zeros((1, 1), np.uint16), 64))   # load the JIT-compiled code now
+        dirty_rects(np.ones((1, 1), bool))
 
     # -- public -------------------------------------------------------------
     @property

@@ -179,8 +179,9 @@ class Emulator:
 
     def stats(self) -> dict:
         """Counters of the device core and of the injected faults."""
-        return {"bytes_in": self.bytes_in, "boots": self._boots, "resets": self._boots - 1, "device": dict(self.device.counters),
-                "faults": dict(self.faults.counts), "lcd_dropped_writes": self.lcd.dropped_writes}
+        return {"bytes_in": self.bytes_in, "boots": self._boots, "resets": self._boots - 1,
+                "device": dict(self.device.counters), "faults": dict(self.faults.counts),
+                "lcd_dropped_writes": self.lcd.dropped_writes}
 
     def write_stats(self) -> None:
         """Rewrite ``--stats-json`` (atomically)."""

@@ -1,0 +1,260 @@
+"""Model only what a scene requires (issue 4): render() runs, and compiles, only the kernel
+stages a scene needs, and rasterizes only faces that face the camera on the screen."""
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import rasterjit as rj
+from rasterjit import geometry
+
+ROOT = Path(__file__).resolve().parent.parent
+
+SHADING_KERNELS = {"raster_flat", "raster_gouraud", "raster_exact"}
+SHADOW_KERNELS = {"fill_shadow", "shadow_rays"}
+POST_KERNELS = {"intensity_range", "to_levels", "resolve"}
+
+#: Runs in a fresh interpreter: renders the scene given as JSON (a scene dict of the TOML
+#: schema plus render() options) and prints the compiled signatures of every kernel.
+PROBE = r"""
+import json, sys
+import numba
+import rasterjit as rj
+import rasterjit.kernels as K
+job = json.loads(sys.argv[1])
+frame = rj.render(rj.scene_from_dict(job["scene"]), **job["options"])
+kernels = {name: obj for name, obj in vars(K).items() if isinstance(obj, numba.core.dispatcher.Dispatcher)}
+print(json.dumps({"signatures": {name: len(k.signatures) for name, k in sorted(kernels.items())},
+                  "stages": list(frame.stages)}))
+"""
+
+
+def compiled(tmp_path: Path, scene: dict, **options) -> tuple[dict[str, int], list[str]]:
+    """Render in a fresh subprocess with an empty NUMBA_CACHE_DIR; (signatures, stages)."""
+    cache = tmp_path / "numba-cache"
+    cache.mkdir(parents=True, exist_ok=True)
+    assert not any(cache.iterdir())
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(cache))
+    r = subprocess.run([sys.executable, "-c", PROBE, json.dumps({"scene": scene, "options": options})],
+                       cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-3000:]
+    out = json.loads(r.stdout.strip().splitlines()[-1])
+    return out["signatures"], out["stages"]
+
+
+def used(signatures: dict[str, int]) -> set[str]:
+    return {name for name, n in signatures.items() if n}
+
+
+LINES_ONLY = {"camera": {"eye": [200, 200, 200]}, "screen": {"width": 160, "height": 128},
+              "axes": {"length": 50}}
+NO_LIGHT = {"camera": {"eye": [200, 200, 200]}, "screen": {"width": 160, "height": 128},
+            "ground": {"size": 400}, "cube": [{"corner": [0, 0, 10], "size": 100}]}
+FULL = dict(NO_LIGHT, light={"position": [-20, 110, 200]}, axes={"length": 50}, rays={})
+
+
+def test_every_kernel_is_a_numba_dispatcher_the_probe_sees(tmp_path):
+    sig, _ = compiled(tmp_path, FULL)
+    assert set(rj.kernels.__all__) <= set(sig)
+    assert {"draw_lines", "draw_lines_wu", "raster_ids", "fill_shadow", "to_levels"} <= set(sig)
+
+
+def test_a_lines_only_scene_compiles_only_the_line_kernel(tmp_path):
+    sig, stages = compiled(tmp_path, LINES_ONLY)
+    assert used(sig) == {"draw_lines"}, sig
+    assert sig["draw_lines"] == 1
+    assert stages == ["draw_lines"]
+
+
+def test_a_lines_only_scene_with_wu_lines_compiles_only_wu(tmp_path):
+    sig, stages = compiled(tmp_path, LINES_ONLY, lines="wu", shading="exact", precision="float32",
+                           shadows="exact")
+    assert used(sig) == {"draw_lines_wu"}, sig
+    assert stages == ["draw_lines_wu"]
+
+
+def test_a_scene_without_light_runs_no_shading_shadow_or_post_kernel(tmp_path):
+    for shading in ("bilinear", "exact"):
+        sig, stages = compiled(tmp_path / shading, NO_LIGHT, shading=shading, shadows="exact")
+        got = used(sig)
+        assert "raster_ids" in got and sig["raster_ids"] == 1
+        assert not got & (SHADING_KERNELS | SHADOW_KERNELS | POST_KERNELS), sig
+        assert "draw_lines" not in got and "draw_lines_wu" not in got
+        # only the visibility pass and at most the frame's finishing pass
+        assert got <= {"raster_ids", "finish"}, sig
+        assert stages == ["raster_ids"]
+
+
+def test_the_full_scene_compiles_what_it_uses_once(tmp_path):
+    """The positive control: the demo compiles its shading, shadow, post and line kernels,
+    one signature each, and nothing it does not run."""
+    sig, stages = compiled(tmp_path, FULL)
+    assert {"raster_gouraud", "fill_shadow", "intensity_range", "to_levels", "draw_lines"} <= used(sig)
+    assert not used(sig) & {"raster_ids", "raster_flat", "raster_exact", "shadow_rays", "draw_lines_wu",
+                            "resolve"}
+    assert all(n <= 1 for n in sig.values()), sig
+    assert stages[:2] == ["raster_gouraud", "fill_shadow"]
+
+
+# ---------------------------------------------------------------------------
+# stages (in process)
+
+
+def _scene(**kw) -> rj.Scene:
+    base = dict(camera=rj.Camera(eye=(200.0, 200.0, 200.0)), screen=rj.Screen(160, 128),
+                light=rj.Light((-20.0, 110.0, 200.0)), ground=rj.Ground(size=400.0),
+                cubes=(rj.Cube(corner=(0.0, 0.0, 10.0), size=100.0),), axes=None, rays=None)
+    base.update(kw)
+    return rj.Scene(**base)
+
+
+@pytest.mark.parametrize("shading", ["flat", "bilinear", "perspective", "exact"])
+@pytest.mark.parametrize("shadows", ["polygon", "exact"])
+def test_a_scene_without_ground_never_fills_a_shadow(shading, shadows):
+    f = rj.render(_scene(ground=None), shading, shadows=shadows)
+    assert "fill_shadow" not in f.stages
+    assert not (f.ids == 0).any()
+    with_ground = rj.render(_scene(), shading, shadows=shadows)
+    assert ("fill_shadow" if shadows == "polygon" else "shadow_rays") in with_ground.stages
+
+
+@pytest.mark.parametrize("shadows", ["polygon", "exact"])
+def test_a_scene_without_cubes_casts_no_shadow(shadows):
+    f = rj.render(_scene(cubes=()), shadows=shadows)
+    assert not set(f.stages) & SHADOW_KERNELS
+    assert not f.shadow.any()
+
+
+def test_a_ground_seen_from_below_needs_no_shadow_fill():
+    f = rj.render(_scene(camera=rj.Camera(eye=(200.0, 200.0, -200.0))))
+    assert "fill_shadow" not in f.stages and not (f.ids == 0).any()
+
+
+def test_a_scene_without_light_has_no_shading_stage():
+    f = rj.render(_scene(light=None))
+    assert f.stages == ("raster_ids",)
+    assert np.isnan(f.intensity_range).all()
+
+
+def test_one_sample_a_pixel_needs_no_resolve():
+    assert "resolve" not in rj.render(_scene()).stages
+    assert "resolve" in rj.render(_scene(), samples=4).stages
+
+
+# ---------------------------------------------------------------------------
+# faces: only front-facing polygons on the screen are rasterized
+
+
+def _face_of(f: geometry.Polygons, i: int, scene: rj.Scene):
+    """(axis, sign) of polygon i's outward normal and the world plane value it lies on."""
+    n = f.normal[i]
+    axis = int(np.argmax(np.abs(n)))
+    sign = 1 if n[axis] > 0 else -1
+    k = int(f.poly_id[i])
+    if k == 0:
+        return axis, sign, 0.0
+    c = scene.cubes[k - 1]
+    return axis, sign, (c.far_corner if sign > 0 else c.corner)[axis]
+
+
+def assert_only_visible_faces(scene: rj.Scene, shading: str = "bilinear") -> geometry.FrameGeometry:
+    g = geometry.build(scene, shading)
+    f = g.faces
+    eye = scene.camera.eye
+    W, H = scene.screen.width, scene.screen.height
+    seen = set()
+    for i in range(len(f)):
+        axis, sign, level = _face_of(f, i, scene)
+        # front-facing: the eye on the outer side of the face's plane
+        assert sign * (eye[axis] - level) > 0, f"polygon {i} (id {f.poly_id[i]}) faces away"
+        # on the screen: its screen bounding box overlaps the frame
+        vx, vy = f.vx[f.start[i]:f.start[i + 1]], f.vy[f.start[i]:f.start[i + 1]]
+        assert vx.max() > 0 and vx.min() < W and vy.max() > 0 and vy.min() < H, f"polygon {i} is off screen"
+        key = (int(f.poly_id[i]), axis, sign)
+        assert key not in seen, "a face rasterized twice"
+        seen.add(key)
+    return g
+
+
+def test_the_demo_rasterizes_three_cube_faces_and_the_ground():
+    s = rj.demo_scene()
+    g = assert_only_visible_faces(s)
+    assert sorted(g.faces.poly_id.tolist()) == [0, 1, 1, 1]
+    # the faces seen from (200, 200, 200): top, +x, +y
+    faces = {_face_of(g.faces, i, s)[:2] for i in range(len(g.faces)) if g.faces.poly_id[i] == 1}
+    assert faces == {(2, 1), (0, 1), (1, 1)}
+
+
+def test_cubes_off_screen_or_behind_the_camera_are_not_rasterized():
+    s = _scene(screen=rj.Screen(160, 128, scale=1.5),
+               cubes=(rj.Cube(corner=(0.0, 0.0, 10.0), size=100.0),
+                      rj.Cube(corner=(5000.0, -5000.0, 0.0), size=10.0),     # far off to the side
+                      rj.Cube(corner=(300.0, 300.0, 300.0), size=50.0)))     # behind the camera
+    g = assert_only_visible_faces(s)
+    assert set(g.faces.poly_id.tolist()) == {0, 1}
+    # and the frame is the one without those cubes
+    ref = rj.render(_scene(screen=rj.Screen(160, 128, scale=1.5)))
+    np.testing.assert_array_equal(rj.render(s).rgb, ref.rgb)
+
+
+def test_a_ground_seen_from_below_is_not_rasterized():
+    g = assert_only_visible_faces(_scene(camera=rj.Camera(eye=(100.0, -300.0, -50.0))))
+    assert 0 not in g.faces.poly_id.tolist()
+
+
+def _rotation(eye) -> np.ndarray:
+    """The 3 x 3 block of T (CONVENTIONS), theta = 0 on the z axis."""
+    xe, ye, ze = eye
+    rho, h = math.hypot(xe, ye, ze), math.hypot(xe, ye)
+    st_, ct = (ye / h, xe / h) if h > 0 else (0.0, 1.0)
+    sp, cp = h / rho, ze / rho
+    return np.array([[-st_, ct, 0.0], [-cp * ct, -cp * st_, sp], [-sp * ct, -sp * st_, -cp]])
+
+
+coord = st.floats(-400, 400, allow_nan=False)
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(eye=st.tuples(coord, coord, coord), n=st.integers(0, 4), data=st.data(),
+       scale=st.one_of(st.none(), st.floats(0.05, 5.0)), shading=st.sampled_from(["flat", "bilinear", "exact"]))
+def test_random_scenes_rasterize_only_front_facing_on_screen_faces(eye, n, data, scale, shading):
+    cubes = tuple(rj.Cube(corner=data.draw(st.tuples(coord, coord, st.floats(-50, 200))),
+                          size=data.draw(st.tuples(*[st.floats(1.0, 200.0)] * 3))) for _ in range(n))
+    try:
+        s = _scene(camera=rj.Camera(eye=eye), cubes=cubes, screen=rj.Screen(64, 48, scale=scale))
+    except rj.SceneError:
+        return  # the eye at the origin or inside a cube
+    g = assert_only_visible_faces(s, shading)
+    # every face known to be fully in front and wholly on the screen is there
+    present = {(int(g.faces.poly_id[i]),) + _face_of(g.faces, i, s)[:2] for i in range(len(g.faces))}
+    R = _rotation(eye)
+    for k, c in enumerate(cubes, start=1):
+        lo, hi = np.asarray(c.corner), np.asarray(c.far_corner)
+        for axis in range(3):
+            for sign in (1, -1):
+                level = hi[axis] if sign > 0 else lo[axis]
+                if sign * (eye[axis] - level) <= 0:
+                    continue
+                others = [a for a in range(3) if a != axis]
+                corners = []
+                for u in (lo[others[0]], hi[others[0]]):
+                    for v in (lo[others[1]], hi[others[1]]):
+                        p = np.empty(3)
+                        p[axis], p[others[0]], p[others[1]] = level, u, v
+                        corners.append(p)
+                pv = (np.array(corners) - np.asarray(eye)) @ R.T
+                if (pv[:, 2] <= 1e-6 * math.hypot(*eye)).any():
+                    continue
+                u = 32 + g.scale * s.camera.focal * pv[:, 0] / pv[:, 2]
+                v = 24 - g.scale * s.camera.focal * pv[:, 1] / pv[:, 2]
+                if u.min() > 1 and u.max() < 63 and v.min() > 1 and v.max() < 47:
+                    assert (k, axis, sign) in present, f"visible face {(k, axis, sign)} missing"
