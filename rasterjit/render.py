@@ -110,7 +110,7 @@ def render(scene: Scene, shading: str = "bilinear", *, precision: str = "float64
         g = geometry.build(scene, shading)
         centre = _rasterize(scene, g, shading, shadows, ft, stages)
         rgb = np.zeros((H, W, 3), dtype=np.uint8)
-        if samples == 1:
+        if samples == 1 or not len(g.faces):  # nothing to anti-alias without surfaces
             i_range = _post(scene, g, centre, rgb, ft, stages)
         else:
             n = math.isqrt(samples)
@@ -147,10 +147,11 @@ def _rasterize(scene: Scene, g: geometry.FrameGeometry, shading: str, shadows: s
                stages: list[str]) -> _Surfaces:
     """Visibility and diffuse shading of every surface, then the shadows."""
     H, W = g.height, g.width
-    s = _Surfaces(ids=np.full((H, W), -1, dtype=np.int64), inv_z=np.zeros((H, W), dtype=ft),
-                  intensity=np.empty((H, W, 3), dtype=ft),
-                  shadow=np.zeros((H, W), dtype=np.bool_))
     f = g.faces
+    s = _Surfaces(ids=np.full((H, W), -1, dtype=np.int64),
+                  inv_z=np.zeros((H, W) if len(f) else (0, 0), dtype=ft),
+                  intensity=np.empty((H, W, 3) if len(f) else (0, 0, 3), dtype=ft),
+                  shadow=np.zeros((H, W), dtype=np.bool_))
     if not len(f):
         return s
     vx, vy, plane = _cast(ft, f.vx, f.vy, f.plane)
