@@ -4,6 +4,7 @@ from __future__ import annotations
 import io
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
@@ -21,17 +22,34 @@ class Frame:
     - ``shadow`` (H, W) bool: ground pixels inside a cube's shadow.
     - ``scale``: pixels per projection-plane unit used (fitted when the scene gave none).
     - ``intensity_range``: (I_min, I_max) that post-processing mapped to (floor, 255).
+
+    ``intensity`` and ``depth`` are made from the kernels' buffers the first time they are
+    read (a frame only shown on an LCD never pays for its 40 bytes a pixel of float64).
     """
 
     rgb: np.ndarray
-    intensity: np.ndarray
     ids: np.ndarray
-    depth: np.ndarray
     shadow: np.ndarray
     scale: float
     intensity_range: tuple[float, float]
     shading: str = "bilinear"
     stages: tuple[str, ...] = field(default=())
+    make_arrays: Callable[[], tuple[np.ndarray, np.ndarray]] | None = field(default=None, repr=False)
+    _arrays: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)
+
+    def _float_arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        if self._arrays is None:
+            self._arrays = self.make_arrays()
+            self.make_arrays = None
+        return self._arrays
+
+    @property
+    def intensity(self) -> np.ndarray:
+        return self._float_arrays()[0]
+
+    @property
+    def depth(self) -> np.ndarray:
+        return self._float_arrays()[1]
 
     @property
     def width(self) -> int:

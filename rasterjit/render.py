@@ -126,17 +126,21 @@ def render(scene: Scene, shading: str = "bilinear", *, precision: str = "float64
             draw = kernels.draw_lines_wu if lines == "wu" else kernels.draw_lines
             draw(rgb, ln.x0, ln.y0, ln.x1, ln.y1, ln.colors)
             stages.append("draw_lines_wu" if lines == "wu" else "draw_lines")
-        if len(g.faces):
-            intensity = np.empty((H, W, 3))
-            depth = np.empty((H, W))
-            kernels.finish(centre.intensity, centre.inv_z, centre.ids, scene.light is not None,
-                           1.0 / g.unit ** 2, g.unit, intensity, depth)
-        else:  # nothing but lines (or nothing at all): no surface kernel runs
-            intensity = np.full((H, W, 3), np.nan)
-            depth = np.full((H, W), np.inf)
-    return Frame(rgb=rgb, intensity=intensity, ids=centre.ids, depth=depth, shadow=centre.shadow,
-                 scale=g.scale, intensity_range=i_range, shading=shading,
-                 stages=tuple(dict.fromkeys(stages)))
+    lit = scene.light is not None
+    return Frame(rgb=rgb, ids=centre.ids, shadow=centre.shadow, scale=g.scale,
+                 intensity_range=i_range, shading=shading, stages=tuple(dict.fromkeys(stages)),
+                 make_arrays=lambda: _float_arrays(centre, lit, g.unit))
+
+
+def _float_arrays(s: _Surfaces, lit: bool, unit: float) -> tuple[np.ndarray, np.ndarray]:
+    """The Frame's float64 intensity (world units) and depth from a pass's buffers."""
+    H, W = s.ids.shape
+    if s.inv_z.size == 0:  # nothing but lines (or nothing at all): no surface kernel ran
+        return np.full((H, W, 3), np.nan), np.full((H, W), np.inf)
+    intensity = np.empty((H, W, 3))
+    depth = np.empty((H, W))
+    kernels.finish(s.intensity, s.inv_z, s.ids, lit, 1.0 / unit ** 2, unit, intensity, depth)
+    return intensity, depth
 
 
 def _cast(ft, *arrays):
