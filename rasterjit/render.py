@@ -183,7 +183,7 @@ def _rasterize(scene: Scene, g: geometry.FrameGeometry, shading: str, shadows: s
                                 *_cast(ft, g.eye, g.light, g.ray0, g.ray_u, g.ray_v, g.box_lo, g.box_hi),
                                 eps, ft)
             stages.append("shadow_rays")
-    elif g.shadows is not None and len(g.shadows) and (s.ids == 0).any():
+    elif g.shadows is not None and len(g.shadows) and (f.poly_id == 0).any():
         sh = g.shadows
         kernels.fill_shadow(s.ids, s.intensity, s.shadow, *_cast(ft, sh.vx, sh.vy), sh.start, sh.r0,
                             sh.r1, ft)
@@ -198,8 +198,8 @@ def _post(scene: Scene, g: geometry.FrameGeometry, s: _Surfaces, rgb: np.ndarray
     f = g.faces
     if not len(f):
         return (math.nan, math.nan)
-    surface = s.ids >= 0
     if scene.light is None:
+        surface = s.ids >= 0
         colors = np.round(255.0 * np.vstack([f.refl, [[0, 0, 0]]])).astype(np.uint8)
         idx = np.full(len(scene.cubes) + 1, len(f.poly_id), dtype=np.int64)
         idx[f.poly_id] = np.arange(len(f.poly_id))
