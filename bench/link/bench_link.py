@@ -1,0 +1,233 @@
+"""Link benchmark (issue 3): bytes on the wire per frame and achieved fps at 921600 baud.
+
+    python bench/link/bench_link.py [--frames 36] [--baud 921600] [--out bench/results]
+
+Part 1, deterministic: the host's planner (the code Display.show runs) turns each
+animation into packets; their wire bytes are counted against raw RGB565
+(40,960 bytes a frame at 160 x 128), with the compact coding and with raw only.
+Part 2, timed: an emulator process paced at --baud receives the same animations
+through Display.show over a pty (each timed loop follows one untimed loop);
+achieved fps is set beside the link's bound for the bytes actually sent,
+(baud / 10) / bytes per frame, in the same run.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import platform
+import select
+import statistics
+import struct
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT))
+
+import rasterjit  # noqa: E402
+from rasterjit.hw import Display  # noqa: E402
+from rasterjit.hw import protocol as P  # noqa: E402
+from rasterjit.hw.cli import orbit_scenes  # noqa: E402
+from rasterjit.hw.display import plan_frame, wire_size  # noqa: E402
+from rasterjit.scene import Cube  # noqa: E402
+
+PACKET = 1024   # the emulator's and the firmware's max payload
+
+
+def moving_cube_scenes(frames: int):
+    """The demo scene, static, with a small cube (side 20) sliding over the ground."""
+    base = rasterjit.demo_scene()
+    for i in range(frames):
+        t = i / frames
+        cube = Cube(corner=(150 - 100 * t, -150 + 60 * t, 0.0), size=20.0, reflectivity=(0.0, 0.0, 0.8))
+        yield dataclasses.replace(base, cubes=base.cubes + (cube,))
+
+
+def animations(frames: int) -> dict[str, list[np.ndarray]]:
+    demo = rasterjit.demo_scene()
+    return {
+        "light_orbit": [rasterjit.render(s).rgb565() for s in orbit_scenes(demo, "light", frames)],
+        "camera_orbit": [rasterjit.render(s).rgb565() for s in orbit_scenes(demo, "camera", frames)],
+        "small_moving_cube": [rasterjit.render(s).rgb565() for s in moving_cube_scenes(frames)],
+    }
+
+
+def planned_bytes(frames: list[np.ndarray], allow_qoi: bool) -> list[int]:
+    """Wire bytes per frame in steady state (the animation loops: frame 0 follows the last)."""
+    out = []
+    ref = frames[-1]
+    eof = wire_size(P.T_EOF, struct.pack("<I", 1))
+    for f in frames:
+        payloads, _, _ = plan_frame(f, ref, PACKET, allow_qoi)
+        out.append(sum(wire_size(P.T_RECT, p) for p in payloads) + eof)
+        ref = f
+    return out
+
+
+def byte_counts(anims: dict[str, list[np.ndarray]]) -> dict:
+    res = {}
+    for name, frames in anims.items():
+        raw = frames[0].size * 2
+        compact = planned_bytes(frames, True)
+        raw_delta = planned_bytes(frames, False)
+        res[name] = {
+            "frames": len(frames), "raw_frame_bytes": raw,
+            "compact_bytes_per_frame": {"mean": statistics.mean(compact), "median": statistics.median(compact),
+                                        "max": max(compact)},
+            "raw_coding_bytes_per_frame": {"mean": statistics.mean(raw_delta),
+                                           "median": statistics.median(raw_delta)},
+            "compact_over_raw": statistics.mean(compact) / raw,
+            "compact_over_raw_max": max(compact) / raw,
+            "raw_coding_over_raw": statistics.mean(raw_delta) / raw,
+            "per_frame": compact,
+        }
+    return res
+
+
+def _cpu_snapshot() -> tuple[int, int, float] | None:
+    try:
+        f = [int(x) for x in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
+    except (OSError, ValueError):
+        return None
+    t = os.times()
+    own = (t.user + t.system + t.children_user + t.children_system) * os.sysconf("SC_CLK_TCK")
+    total = sum(f[:8])
+    return total, total - f[3] - f[4], own
+
+
+def other_cpu_share(seconds: float = 1.0) -> float | None:
+    """Share of the machine's CPU that other processes used over ``seconds``."""
+    a = _cpu_snapshot()
+    time.sleep(seconds)
+    b = _cpu_snapshot()
+    if a is None or b is None or b[0] <= a[0]:
+        return None
+    return max(0.0, ((b[1] - a[1]) - (b[2] - a[2])) / (b[0] - a[0]))
+
+
+def wait_quiet(budget: float, threshold: float = 0.10) -> float | None:
+    """Wait (at most ``budget`` s) until other processes use under ``threshold`` of the CPU."""
+    deadline = time.monotonic() + budget
+    while True:
+        share = other_cpu_share()
+        if share is None or share < threshold or time.monotonic() >= deadline:
+            return share
+
+
+def start_emulator(baud: int) -> tuple[subprocess.Popen, str]:
+    proc = subprocess.Popen([sys.executable, "-m", "rasterjit.hw.cli", "emulate", "--pty", "--baud", str(baud)],
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    ready, _, _ = select.select([proc.stdout], [], [], 60)
+    if not ready:
+        proc.kill()
+        raise TimeoutError("emulator did not start within 60 s")
+    return proc, proc.stdout.readline().decode().strip()
+
+
+def timed_runs(anims: dict[str, list[np.ndarray]], baud: int, repeats: int, codings: str,
+               quiet: float = 0.0) -> dict:
+    proc, url = start_emulator(baud)
+    rate = baud / 10
+    res = {}
+    try:
+        with Display(url, baudrate=baud, timeout=10, codings=codings) as disp:
+            disp.show(next(iter(anims.values()))[0])       # warm-up: JIT, first full frame
+            for name, frames in anims.items():
+                disp.show(frames[-1])
+                runs = []
+                for _ in range(repeats):
+                    share = wait_quiet(quiet) if quiet > 0 else None
+                    for f in frames:          # one untimed loop: steady state after the idle wait
+                        disp.show(f)
+                    t0 = time.monotonic()
+                    stats = [disp.show(f) for f in frames]
+                    elapsed = time.monotonic() - t0
+                    sent = sum(s.wire_bytes for s in stats)
+                    runs.append({"seconds": elapsed, "bytes": sent, "fps": len(frames) / elapsed,
+                                 "bound_fps": len(frames) / (sent / rate),
+                                 "retransmits": sum(s.retransmits for s in stats),
+                                 "other_cpu_before": share})
+                med = sorted(runs, key=lambda r: r["fps"])[len(runs) // 2]
+                per_frame = [s.seconds for s in stats]
+                res[name] = {"runs": runs, "median_fps": statistics.median(r["fps"] for r in runs),
+                             "bound_fps": med["bound_fps"],
+                             "fps_over_bound": statistics.median(r["fps"] / r["bound_fps"] for r in runs),
+                             "bytes_per_frame": med["bytes"] / len(frames),
+                             "median_frame_seconds": statistics.median(per_frame)}
+    finally:
+        proc.terminate()
+        proc.wait(10)
+    return res
+
+
+def markdown(result: dict) -> str:
+    b, t, traw = result["bytes"], result["timed"], result.get("timed_raw", {})
+    lines = ["# Link benchmark (issue 3)", "",
+             f"Generated by `python bench/link/bench_link.py` on {result['machine']} "
+             f"({result['date']}, other processes' CPU share before the timed runs: "
+             f"{_shares(result)}); {result['frames']} frames an animation, packets of {PACKET} bytes, "
+             f"emulator paced at {result['baud']} baud (link bound = baud/10 bytes a second).", "",
+             "## Bytes on the wire per frame (deterministic)", "",
+             "| animation | raw RGB565 | compact (mean) | compact / raw | worst frame / raw | raw coding only / raw | goal |",
+             "|---|---|---|---|---|---|---|"]
+    goals = {"light_orbit": 0.35, "camera_orbit": 0.35, "small_moving_cube": 0.05}
+    for name, r in b.items():
+        lines.append(f"| {name} | {r['raw_frame_bytes']} | {r['compact_bytes_per_frame']['mean']:.0f} | "
+                     f"{100 * r['compact_over_raw']:.2f} % | {100 * r['compact_over_raw_max']:.2f} % | "
+                     f"{100 * r['raw_coding_over_raw']:.2f} % | <= {100 * goals[name]:.0f} % "
+                     f"{'met' if r['compact_over_raw'] <= goals[name] else 'MISSED'} |")
+    lines += ["", f"## Frames per second at {result['baud']} baud (median of {result['repeats']} runs)", "",
+              "| animation | coding | bytes/frame sent | achieved fps | link bound fps | achieved / bound | goal >= 90 % |",
+              "|---|---|---|---|---|---|---|"]
+    for label, table in (("compact", t), ("raw", traw)):
+        for name, r in table.items():
+            lines.append(f"| {name} | {label} | {r['bytes_per_frame']:.0f} | {r['median_fps']:.1f} | "
+                         f"{r['bound_fps']:.1f} | {100 * r['fps_over_bound']:.1f} % | "
+                         f"{'met' if r['fps_over_bound'] >= 0.9 else 'MISSED'} |")
+    lines += ["", "Achieved fps counts everything `Display.show` does per frame (diff, coding, packets, "
+              "waiting for the device's end-of-frame report); the bound counts only the host-to-device "
+              "bytes of the same frames at baud/10 bytes a second. A raw 160x128 frame alone takes "
+              f"{40960 / (result['baud'] / 10):.3f} s at this baud.", ""]
+    return "\n".join(lines)
+
+
+def _shares(result: dict) -> str:
+    vals = [r["other_cpu_before"] for t in ("timed", "timed_raw") for a in result.get(t, {}).values()
+            for r in a["runs"] if r.get("other_cpu_before") is not None]
+    return f"{min(vals):.0%}..{max(vals):.0%}" if vals else "not measured"
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--frames", type=int, default=36)
+    ap.add_argument("--baud", type=int, default=921600)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--out", default=str(ROOT / "bench" / "results"))
+    ap.add_argument("--skip-raw", action="store_true", help="skip the (slow) raw-coding timed run")
+    ap.add_argument("--wait-quiet", type=float, default=0.0, metavar="S",
+                    help="before each timed run wait up to S seconds for other processes to use <10 %% CPU")
+    args = ap.parse_args(argv)
+    anims = animations(args.frames)
+    result = {"machine": f"{platform.machine()} {platform.python_implementation()} {platform.python_version()}",
+              "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "frames": args.frames,
+              "baud": args.baud, "repeats": args.repeats, "bytes": byte_counts(anims)}
+    result["timed"] = timed_runs(anims, args.baud, args.repeats, "auto", args.wait_quiet)
+    if not args.skip_raw:
+        few = {k: v[:6] for k, v in anims.items()}
+        result["timed_raw"] = timed_runs(few, args.baud, 1, "raw", args.wait_quiet)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "link.json").write_text(json.dumps(result, indent=1))
+    (out / "link.md").write_text(markdown(result))
+    print(markdown(result))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,46 @@
+# rasterjit device firmware (hw/PROTOCOL.md v1)
+#   make host      build/host/librjdev.so: the device core for the host (tests, emulate --core c)
+#   make firmware  build/lpc1769/rasterjit.elf and .bin for an LPC1769 (arm-none-eabi-gcc)
+#   make host-asan the host library with AddressSanitizer + UBSan (tests/hw/test_hw_firmware.py)
+#   make check     compile everything with warnings as errors
+CC ?= gcc
+ARM_CC ?= arm-none-eabi-gcc
+ARM_OBJCOPY ?= arm-none-eabi-objcopy
+WARN = -Wall -Wextra -Werror -Wshadow -Wconversion -Wno-sign-conversion
+BUILD ?= build
+
+CORE = src/rj_device.c
+HDRS = src/rj_device.h
+
+.PHONY: all host host-asan firmware check clean
+all: host
+
+host: $(BUILD)/host/librjdev.so
+
+$(BUILD)/host/librjdev.so: $(CORE) $(HDRS)
+	@mkdir -p $(dir $@)
+	$(CC) -std=c99 -O2 -g $(WARN) -fPIC -shared -Isrc -o $@ $(CORE)
+
+# the same library with AddressSanitizer and UBSan (load with LD_PRELOAD of libasan/libubsan)
+host-asan: $(BUILD)/host-asan/librjdev.so
+
+$(BUILD)/host-asan/librjdev.so: $(CORE) $(HDRS)
+	@mkdir -p $(dir $@)
+	$(CC) -std=c99 -O1 -g $(WARN) -fsanitize=address,undefined -fno-sanitize-recover=all \
+	  -fno-omit-frame-pointer -fPIC -shared -Isrc -o $@ $(CORE)
+
+ARM_FLAGS = -mcpu=cortex-m3 -mthumb -std=c99 -Os -ffunction-sections -fdata-sections $(WARN) -Isrc -Ilpc1769
+firmware: $(BUILD)/lpc1769/rasterjit.bin
+
+$(BUILD)/lpc1769/rasterjit.elf: $(CORE) $(HDRS) lpc1769/main.c lpc1769/startup.c lpc1769/lpc1769.h lpc1769/lpc1769.ld
+	@mkdir -p $(dir $@)
+	$(ARM_CC) $(ARM_FLAGS) -nostartfiles -Tlpc1769/lpc1769.ld -Wl,--gc-sections -Wl,-Map=$(BUILD)/lpc1769/rasterjit.map \
+	  --specs=nano.specs --specs=nosys.specs -o $@ $(CORE) lpc1769/main.c lpc1769/startup.c
+
+$(BUILD)/lpc1769/rasterjit.bin: $(BUILD)/lpc1769/rasterjit.elf
+	$(ARM_OBJCOPY) -O binary $< $@
+
+check: host firmware
+
+clean:
+	rm -rf $(BUILD)

@@ -1,0 +1,94 @@
+"""Fixtures for the hardware-link tests: emulator processes, the C core library."""
+from __future__ import annotations
+
+import os
+import select
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+FIRMWARE = ROOT / "hw" / "firmware"
+START_TIMEOUT = 60.0   # the first start compiles the Numba decoder (cached afterwards)
+
+
+class EmulatorProcess:
+    """A running ``rasterjit emulate`` process; ``url`` is what it announced."""
+
+    def __init__(self, args: list[str], tmp: Path) -> None:
+        self.snapshot = tmp / "panel.png"
+        self.stats_path = tmp / "emu-stats.json"
+        cmd = [sys.executable, "-m", "rasterjit.hw.cli", "emulate", *args,
+               "--snapshot", str(self.snapshot), "--stats-json", str(self.stats_path)]
+        self.proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                     env={**os.environ, "PYTHONPATH": str(ROOT)})
+        self.url = self._announced()
+
+    def _announced(self) -> str:
+        deadline = time.monotonic() + START_TIMEOUT
+        line = b""
+        while not line.endswith(b"\n"):
+            left = deadline - time.monotonic()
+            ready, _, _ = select.select([self.proc.stdout], [], [], max(0.0, left))
+            if not ready:
+                self.stop()
+                raise TimeoutError(f"emulator did not announce its port within {START_TIMEOUT} s")
+            ch = os.read(self.proc.stdout.fileno(), 1)
+            if not ch:
+                err = self.proc.stderr.read().decode(errors="replace")
+                raise RuntimeError(f"emulator exited with {self.proc.wait(5)}: {err}")
+            line += ch
+        return line.decode().strip()
+
+    def panel(self) -> np.ndarray:
+        """The last end-of-frame snapshot as RGB565."""
+        from PIL import Image
+        from rasterjit.hw.st7735 import rgb888_to_rgb565
+        with Image.open(self.snapshot) as im:
+            return rgb888_to_rgb565(np.asarray(im.convert("RGB")))
+
+    def stats(self) -> dict:
+        import json
+        return json.loads(self.stats_path.read_text())
+
+    def stop(self) -> int:
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(10)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(10)
+        for f in (self.proc.stdout, self.proc.stderr):
+            f.close()
+        return self.proc.returncode
+
+
+@pytest.fixture
+def emulator(tmp_path):
+    """Factory: ``emulator('--pty', '--baud', '0', ...)`` starts one, stopped at teardown."""
+    procs: list[EmulatorProcess] = []
+
+    def start(*args: str) -> EmulatorProcess:
+        sub = tmp_path / f"emu{len(procs)}"
+        sub.mkdir()
+        p = EmulatorProcess(list(args), sub)
+        procs.append(p)
+        return p
+
+    yield start
+    for p in procs:
+        p.stop()
+
+
+@pytest.fixture(scope="session")
+def c_core():
+    """Build the C device core with the host gcc (``make -C hw/firmware host``)."""
+    out = subprocess.run(["make", "-C", str(FIRMWARE), "host"], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, f"host build of the firmware core failed:\n{out.stdout}\n{out.stderr}"
+    from rasterjit.hw.cdevice import load_library
+    return load_library()
