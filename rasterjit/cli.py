@@ -146,6 +146,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
                        EXIT_USAGE)
     spec = importlib.util.spec_from_file_location(f"rasterjit_bench_{args.name}", path)
     module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses look their module up while it executes
     sys.path.insert(0, str(path.parent))
     spec.loader.exec_module(module)
     return int(module.main(args.args) or 0)
