@@ -167,26 +167,36 @@ def _lerp_canonical(a: np.ndarray, b: np.ndarray, fa: np.ndarray, fb: np.ndarray
     return a + t * (b - a), fa + t * (fb - fa)
 
 
-def clip_polygon_near(pv: np.ndarray, attrs: np.ndarray, near: float) -> tuple[np.ndarray, np.ndarray]:
-    """Sutherland-Hodgman clip of a convex polygon (viewer coordinates (n, 3), per-vertex
-    attributes (n, k)) to the half-space z_v >= near; attributes are interpolated linearly
-    along the clipped edges.  Returns possibly empty arrays."""
-    out_p, out_a = [], []
-    n = len(pv)
-    d = pv[:, 2] - near
+def clip_by_distance(pts: np.ndarray, attrs: np.ndarray, d: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One Sutherland-Hodgman step: keep the part of a convex polygon (n, k) with per-vertex
+    attributes (n, m) where the signed distance d (n,) is >= 0.  New vertices are the edge
+    crossings, linear in the points and attributes and computed in a canonical order
+    (_lerp_canonical).  Returns the points, the attributes and a mask of the new vertices."""
+    out_p, out_a, new = [], [], []
+    n = len(pts)
     for i in range(n):
         j = (i + 1) % n
         if d[i] >= 0.0:
-            out_p.append(pv[i])
+            out_p.append(pts[i])
             out_a.append(attrs[i])
+            new.append(False)
         if (d[i] >= 0.0) != (d[j] >= 0.0):
-            p, a = _lerp_canonical(pv[i], pv[j], attrs[i], attrs[j], d[i], d[j])
-            p[2] = max(p[2], near)
+            p, a = _lerp_canonical(pts[i], pts[j], attrs[i], attrs[j], d[i], d[j])
             out_p.append(p)
             out_a.append(a)
-    if not out_p:
-        return np.empty((0, 3)), np.empty((0, attrs.shape[1]))
-    return np.array(out_p), np.array(out_a)
+            new.append(True)
+    return (np.array(out_p).reshape(len(out_p), pts.shape[1]),
+            np.array(out_a).reshape(len(out_a), attrs.shape[1]), np.array(new, dtype=bool))
+
+
+def clip_polygon_near(pv: np.ndarray, attrs: np.ndarray, near: float) -> tuple[np.ndarray, np.ndarray]:
+    """Clip a convex polygon (viewer coordinates (n, 3), per-vertex attributes (n, k)) to the
+    half-space z_v >= near; attributes are interpolated linearly along the clipped edges.
+    Returns possibly empty arrays."""
+    pv, attrs, new = clip_by_distance(pv, attrs, pv[:, 2] - near)
+    pv[new, 2] = np.maximum(pv[new, 2], near)
+    return pv, attrs
 
 
 def clip_segment_near(a: np.ndarray, b: np.ndarray, near: float) -> tuple[np.ndarray, np.ndarray] | None:
@@ -206,17 +216,7 @@ def clip_polygon_halfplane(poly: np.ndarray, nrm: np.ndarray, c: float) -> np.nd
     """Clip a convex 2D polygon (n, 2) to the half-plane nrm . x + c >= 0."""
     if len(poly) == 0:
         return poly
-    d = poly @ nrm + c
-    out = []
-    n = len(poly)
-    for i in range(n):
-        j = (i + 1) % n
-        if d[i] >= 0.0:
-            out.append(poly[i])
-        if (d[i] >= 0.0) != (d[j] >= 0.0):
-            t = d[i] / (d[i] - d[j])
-            out.append(poly[i] + t * (poly[j] - poly[i]))
-    return np.array(out) if out else np.empty((0, 2))
+    return clip_by_distance(poly, np.empty((len(poly), 0)), poly @ nrm + c)[0]
 
 
 def clip_polygon_rect(uv: np.ndarray, attrs: np.ndarray, box) -> tuple[np.ndarray, np.ndarray]:
@@ -228,20 +228,8 @@ def clip_polygon_rect(uv: np.ndarray, attrs: np.ndarray, box) -> tuple[np.ndarra
         if len(uv) == 0:
             break
         d = (bound - uv[:, axis]) if keep_below else (uv[:, axis] - bound)
-        out_p, out_a = [], []
-        n = len(uv)
-        for i in range(n):
-            j = (i + 1) % n
-            if d[i] >= 0.0:
-                out_p.append(uv[i])
-                out_a.append(attrs[i])
-            if (d[i] >= 0.0) != (d[j] >= 0.0):
-                p, a = _lerp_canonical(uv[i], uv[j], attrs[i], attrs[j], d[i], d[j])
-                p[axis] = bound
-                out_p.append(p)
-                out_a.append(a)
-        uv = np.array(out_p).reshape(-1, 2)
-        attrs = np.array(out_a).reshape(-1, attrs.shape[1])
+        uv, attrs, new = clip_by_distance(uv, attrs, d)
+        uv[new, axis] = bound
     return uv, attrs
 
 

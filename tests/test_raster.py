@@ -212,3 +212,30 @@ def test_segment_wholly_behind_the_camera_draws_nothing():
     f2 = rj.render(s2)
     # from -x the x axis points at the camera and its far part is behind the camera plane
     assert len(f2.intensity) == 48 and not np.isnan(f2.depth).any()
+
+
+def _area(p: np.ndarray) -> float:
+    if len(p) < 3:
+        return 0.0
+    x, y = p[:, 0], p[:, 1]
+    return 0.5 * abs(float(np.dot(x, np.roll(y, 1)) - np.dot(y, np.roll(x, 1))))
+
+
+@pytest.mark.parametrize("light", [(-20, 110, 200.0), (30, 40, 120.0), (0, 0, 60.0)])
+def test_vectorised_shadow_polygons_equal_the_general_path(light):
+    from rasterjit import pipeline as pl
+    rng = np.random.default_rng(0)
+    square = np.array([[-500, -500], [500, -500], [500, 500], [-500, 500.0]])
+    lo = rng.uniform(-200, 200, (200, 3))
+    lo[:, 2] = rng.uniform(-20, 80, 200)
+    hi = lo + rng.uniform(1, 100, (200, 3))
+    fast = pl.ground_shadow_polygons(lo, hi, np.array(light), square)
+    for i in range(200):
+        ref = pl.ground_shadow_polygon(lo[i], hi[i], np.array(light), square)
+        assert _area(fast[i]) == pytest.approx(_area(ref), rel=1e-9, abs=1e-9)
+        # same region: the vertices of each lie inside (or on) the other
+        for p in fast[i]:
+            assert len(pl.clip_polygon_halfplane(ref, np.zeros(2), 1.0)) == len(ref)
+            inside = all(np.cross(ref[(j + 1) % len(ref)] - ref[j], p - ref[j]) * np.sign(
+                np.cross(ref[1] - ref[0], ref[2] - ref[1])) >= -1e-6 for j in range(len(ref)))
+            assert inside

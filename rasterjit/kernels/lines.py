@@ -78,20 +78,29 @@ def _segment(rgb, ax, ay, bx, by):
     return a0, b0, a1, b1, nM, nm, x_major
 
 
+@njit(cache=CACHE, inline="always")
+def _prepare(rgb, x0, y0, x1, y1, margin):
+    """A segment in screen pixels -> (ok, a0, b0, a1, b1, n_minor, x_major, lo, hi, slope):
+    its endpoints in pixel-index space along the major axis (a0 <= a1), the clipped range
+    [lo, hi] of major-axis pixels within `margin` of the screen, and the slope; ok is False
+    for a non-finite endpoint or a segment off the screen."""
+    ax, ay, bx, by = x0 - 0.5, y0 - 0.5, x1 - 0.5, y1 - 0.5
+    a0, b0, a1, b1, nM, nm, x_major = _segment(rgb, ax, ay, bx, by)
+    finite = math.isfinite(ax) and math.isfinite(ay) and math.isfinite(bx) and math.isfinite(by)
+    lo, hi = _axis_range(a0, a1, b0, b1, nM, nm, margin) if finite else (1.0, 0.0)
+    m = (b1 - b0) / (a1 - a0) if a1 != a0 else 0.0
+    return finite and lo <= hi, a0, b0, a1, b1, nm, x_major, lo, hi, m
+
+
 @njit(cache=CACHE)
 def draw_lines(rgb, x0, y0, x1, y1, colors):
     """Draw segments (x0, y0) -> (x1, y1) (screen pixels, centres at +0.5) into the
     (H, W, 3) uint8 image with colours (n, 3) uint8; later segments over earlier ones.
     Non-finite endpoints are skipped."""
     for i in range(len(x0)):
-        ax, ay, bx, by = x0[i] - 0.5, y0[i] - 0.5, x1[i] - 0.5, y1[i] - 0.5
-        if not (math.isfinite(ax) and math.isfinite(ay) and math.isfinite(bx) and math.isfinite(by)):
+        ok, a0, b0, a1, b1, nm, x_major, lo, hi, m = _prepare(rgb, x0[i], y0[i], x1[i], y1[i], 0.0)
+        if not ok:
             continue
-        a0, b0, a1, b1, nM, nm, x_major = _segment(rgb, ax, ay, bx, by)
-        lo, hi = _axis_range(a0, a1, b0, b1, nM, nm, 0.0)
-        if lo > hi:
-            continue
-        m = (b1 - b0) / (a1 - a0) if a1 != a0 else 0.0
         c0, c1, c2 = colors[i, 0], colors[i, 1], colors[i, 2]
         for k in range(int(lo), int(hi) + 1):
             b = math.floor(b0 + (k - a0) * m + 0.5)
@@ -107,14 +116,9 @@ def draw_lines_wu(rgb, x0, y0, x1, y1, colors):
     (weights 1 - frac, frac), scaled at the two ends by the part of pixel k the segment
     spans; each pixel is blended towards the colour by its weight."""
     for i in range(len(x0)):
-        ax, ay, bx, by = x0[i] - 0.5, y0[i] - 0.5, x1[i] - 0.5, y1[i] - 0.5
-        if not (math.isfinite(ax) and math.isfinite(ay) and math.isfinite(bx) and math.isfinite(by)):
+        ok, a0, b0, a1, b1, nm, x_major, lo, hi, m = _prepare(rgb, x0[i], y0[i], x1[i], y1[i], 1.0)
+        if not ok:
             continue
-        a0, b0, a1, b1, nM, nm, x_major = _segment(rgb, ax, ay, bx, by)
-        lo, hi = _axis_range(a0, a1, b0, b1, nM, nm, 1.0)
-        if lo > hi:
-            continue
-        m = (b1 - b0) / (a1 - a0) if a1 != a0 else 0.0
         c0, c1, c2 = colors[i, 0], colors[i, 1], colors[i, 2]
         for k in range(int(lo), int(hi) + 1):
             span = min(a1, k + 0.5) - max(a0, k - 0.5)
