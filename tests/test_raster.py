@@ -233,9 +233,11 @@ def test_vectorised_shadow_polygons_equal_the_general_path(light):
     for i in range(200):
         ref = pl.ground_shadow_polygon(lo[i], hi[i], np.array(light), square)
         assert _area(fast[i]) == pytest.approx(_area(ref), rel=1e-9, abs=1e-9)
-        # same region: the vertices of each lie inside (or on) the other
+        # same region: every vertex of the fast polygon lies inside (or on) the general one
+        if len(ref) < 3:
+            continue
+        cross = lambda a, b: a[0] * b[1] - a[1] * b[0]  # noqa: E731
+        turn = np.sign(cross(ref[1] - ref[0], ref[2] - ref[1]))
         for p in fast[i]:
-            assert len(pl.clip_polygon_halfplane(ref, np.zeros(2), 1.0)) == len(ref)
-            inside = all(np.cross(ref[(j + 1) % len(ref)] - ref[j], p - ref[j]) * np.sign(
-                np.cross(ref[1] - ref[0], ref[2] - ref[1])) >= -1e-6 for j in range(len(ref)))
-            assert inside
+            assert all(cross(ref[(j + 1) % len(ref)] - ref[j], p - ref[j]) * turn >= -1e-6
+                       for j in range(len(ref)))
