@@ -24,7 +24,8 @@ class CliError(Exception):
         self.code = code
 
 
-def _render_options(args: argparse.Namespace) -> dict:
+def render_options(args: argparse.Namespace) -> dict:
+    """render()'s keyword arguments from the options add_render_options() added."""
     return dict(shading=args.shading, precision=args.precision, samples=args.samples,
                 lines=args.lines, shadows=args.shadows, threads=args.threads)
 
@@ -52,12 +53,12 @@ def cmd_demo(args: argparse.Namespace) -> int:
     scene = demo_scene()
     if args.size:
         scene = scene.with_size(*parse_size(args.size))
-    _render_to_png(scene, args.output, _render_options(args))
+    _render_to_png(scene, args.output, render_options(args))
     return EXIT_OK
 
 
 def cmd_render(args: argparse.Namespace) -> int:
-    _render_to_png(_scene_arg(args.scene, args.size), args.output, _render_options(args))
+    _render_to_png(_scene_arg(args.scene, args.size), args.output, render_options(args))
     return EXIT_OK
 
 
@@ -69,7 +70,9 @@ def cmd_info(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _add_shading(p: argparse.ArgumentParser) -> None:
+def add_render_options(p: argparse.ArgumentParser, size: bool = True) -> None:
+    """The rendering choices (--shading, --precision, --samples, --lines, --shadows,
+    --threads) and, with size, --size WxH."""
     p.add_argument("--shading", choices=("flat", "bilinear", "perspective", "exact"),
                    default="bilinear",
                    help="flat: one value per face; bilinear: the seed's corner values "
@@ -86,8 +89,9 @@ def _add_shading(p: argparse.ArgumentParser) -> None:
                         "shadow ray from every pixel, cubes shadow each other too")
     p.add_argument("--threads", type=int, default=None,
                    help="Numba threads for the parallel kernels (default: all)")
-    p.add_argument("--size", metavar="WxH", help="screen size in pixels, e.g. 640x480 "
-                   "(overrides [screen] width and height)")
+    if size:
+        p.add_argument("--size", metavar="WxH", help="screen size in pixels, e.g. 640x480 "
+                       "(overrides [screen] width and height)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -104,13 +108,13 @@ def build_parser() -> argparse.ArgumentParser:
                                    "a cube of side 100 floating 10 above the ground, light "
                                    "(-20, 110, 200), ground, axes, ray casts and the shadow.")
     p.add_argument("-o", "--output", default="demo.png", help="PNG to write (default demo.png)")
-    _add_shading(p)
+    add_render_options(p)
     p.set_defaults(func=cmd_demo)
 
     p = sub.add_parser("render", help="render a scene file to a PNG")
     p.add_argument("scene", help="scene file (TOML)")
     p.add_argument("-o", "--output", required=True, help="PNG to write")
-    _add_shading(p)
+    add_render_options(p)
     p.set_defaults(func=cmd_render)
 
     p = sub.add_parser("info", help="print T, every vertex through the pipeline, lambda, "

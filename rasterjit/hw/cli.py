@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import json
 import math
 import sys
@@ -58,6 +59,8 @@ def _add_flash(subparsers: Any) -> None:
     p.add_argument("--raw", action="store_true", help="send raw RGB565 only (no qoi565 coding)")
     p.add_argument("--stats-json", metavar="PATH", help="write the statistics of the run as JSON")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    from rasterjit.cli import add_render_options
+    add_render_options(p, size=False)  # the size is the panel's, from the handshake
     p.set_defaults(func=flash_command)
 
 
@@ -119,7 +122,8 @@ def _flash(args: argparse.Namespace) -> int:
     scene = _load(args.scene)
     if args.frames is not None and not args.animate:
         raise UsageError("--frames needs --animate light|camera")
-    render = _renderer()
+    from rasterjit.cli import render_options
+    render = functools.partial(_renderer(), **render_options(args))
     frames = args.frames or (120 if args.animate else 1)
     run: dict[str, Any] = {"port": args.port, "scene": args.scene, "animate": args.animate, "frames": []}
     with Display(args.port, baudrate=args.baud, timeout=args.timeout, packet_size=args.packet_size,

@@ -43,6 +43,17 @@ def test_flash_animation_ends_with_the_last_frame_on_the_panel(emulator, tmp_pat
     assert np.array_equal(emu.panel(), rasterjit.render(last).rgb565())
 
 
+def test_flash_renders_with_the_chosen_options(emulator):
+    import rasterjit
+    emu = emulator("--pty")
+    out = run_main_cli("flash", "demo", "--port", emu.url, "--shading", "exact", "--samples", "4",
+                       "--lines", "wu", "--no-progress")
+    assert out.returncode == 0, out.stderr
+    want = rasterjit.render(rasterjit.demo_scene(), "exact", samples=4, lines="wu").rgb565()
+    assert np.array_equal(emu.panel(), want)
+    assert not np.array_equal(want, rasterjit.render(rasterjit.demo_scene()).rgb565())
+
+
 def test_flash_through_the_main_cli_on_a_portrait_panel_renders_at_the_panel_size(emulator, tmp_path):
     import rasterjit
     emu = emulator("--tcp", "127.0.0.1:0", "--size", "128x160")
