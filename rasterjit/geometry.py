@@ -371,42 +371,47 @@ def _shadows(scene: Scene, cam: Camera, near: float, unit: float) -> Polygons | 
     return b.pack() if len(b) else None
 
 
+#: The light marker: a "+" and an "x" around the light's pixel, as (du0, dv0, du1, dv1).
+_MARKER = np.array([[-1, 0, 1, 0], [0, -1, 0, 1], [-1, -1, 1, 1], [-1, 1, 1, -1]], dtype=np.float64)
+
+
 def _segments(scene: Scene, cam: Camera, near: float, unit: float) -> Segments:
     """Axes (x red, y green, z blue), ray casts light -> top vertex -> shadow point (green)
     and the light marker, clipped to the near plane and projected."""
-    seg_w: list[tuple[np.ndarray, np.ndarray, tuple[int, int, int]]] = []
+    A, B, cols = [], [], []
     if scene.axes is not None:
-        L = scene.axes.length / unit
-        for i in range(3):
-            seg_w.append((np.zeros(3), np.eye(3)[i] * L, tuple(AXIS_COLORS[i])))
+        A.append(np.zeros((3, 3)))
+        B.append(np.eye(3) * scene.axes.length / unit)
+        cols.append(AXIS_COLORS)
     Ps = None if scene.light is None else np.asarray(scene.light.position) / unit
-    if scene.rays is not None and Ps is not None:
-        for c in scene.cubes:
-            top = pl.cube_vertices(*pl.cube_box(c, unit))[4:]
-            R, casts = pl.shadow_point(top, Ps, pl.shadow_lambda(top, Ps))
-            for i in range(4):
-                seg_w.append((Ps, top[i], RAY_COLOR))
-                if casts[i]:
-                    seg_w.append((top[i], R[i], RAY_COLOR))
-    xs0, ys0, xs1, ys1, cols = [], [], [], [], []
-    for a, b_, col in seg_w:
-        clipped = pl.clip_segment_near(cam.viewer(a), cam.viewer(b_), near)
-        if clipped is None:
-            continue
-        uv = cam.screen(np.array(clipped))
-        xs0.append(uv[0, 0]); ys0.append(uv[0, 1]); xs1.append(uv[1, 0]); ys1.append(uv[1, 1])
-        cols.append(col)
-    if Ps is not None:
-        pv = cam.viewer(Ps)
-        if pv[2] > near:
-            u, v = np.floor(cam.screen(pv[None])[0]) + 0.5  # on a pixel centre: exact diagonals
-            m = LIGHT_MARKER
-            for du0, dv0, du1, dv1 in ((-m, 0, m, 0), (0, -m, 0, m), (-m + 1, -m + 1, m - 1, m - 1),
-                                       (-m + 1, m - 1, m - 1, -m + 1)):
-                xs0.append(u + du0); ys0.append(v + dv0); xs1.append(u + du1); ys1.append(v + dv1)
-                cols.append(LIGHT_COLOR)
-    f = lambda a: np.array(a, dtype=np.float64)  # noqa: E731
-    return Segments(f(xs0), f(ys0), f(xs1), f(ys1), np.array(cols, dtype=np.uint8).reshape(-1, 3))
+    if scene.rays is not None and Ps is not None and scene.cubes:
+        lo, hi, _ = _cube_arrays(scene, unit)
+        top = (lo[:, None, :] + _BITS[None, 4:] * (hi - lo)[:, None, :]).reshape(-1, 3)
+        R, casts = pl.shadow_point(top, Ps, pl.shadow_lambda(top, Ps))
+        A += [np.broadcast_to(Ps, top.shape), top[casts]]   # light -> vertex, vertex -> shadow
+        B += [top, R[casts]]
+        cols.append(np.tile(RAY_COLOR, (len(top) + int(casts.sum()), 1)))
+    if A:
+        a, b = cam.viewer(np.concatenate(A)), cam.viewer(np.concatenate(B))
+        colors = np.concatenate(cols).astype(np.uint8)
+        keep = (a[:, 2] >= near) & (b[:, 2] >= near)
+        for i in np.flatnonzero(~keep):  # crossing the near plane (or wholly behind it)
+            clipped = pl.clip_segment_near(a[i], b[i], near)
+            if clipped is not None:
+                a[i], b[i] = clipped
+                keep[i] = True
+        uv0, uv1, colors = cam.screen(a[keep]), cam.screen(b[keep]), colors[keep]
+    else:
+        uv0 = uv1 = np.empty((0, 2))
+        colors = np.empty((0, 3), dtype=np.uint8)
+    if Ps is not None and cam.viewer(Ps)[2] > near:
+        centre = np.floor(cam.screen(cam.viewer(Ps)[None])[0]) + 0.5  # a pixel centre: exact diagonals
+        ends = centre + _MARKER.reshape(-1, 2) * np.repeat([LIGHT_MARKER, LIGHT_MARKER - 1], 4)[:, None]
+        uv0 = np.concatenate([uv0, ends[0::2]])
+        uv1 = np.concatenate([uv1, ends[1::2]])
+        colors = np.concatenate([colors, np.tile(np.array(LIGHT_COLOR, dtype=np.uint8), (4, 1))])
+    c = np.ascontiguousarray
+    return Segments(c(uv0[:, 0]), c(uv0[:, 1]), c(uv1[:, 0]), c(uv1[:, 1]), c(colors))
 
 
 def setup_camera(scene: Scene, size: tuple[int, int] | None = None,
