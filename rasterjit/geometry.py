@@ -55,6 +55,17 @@ class Polygons:
     def __len__(self) -> int:
         return len(self.poly_id)
 
+    def subset(self, keep: np.ndarray) -> "Polygons":
+        """The polygons where keep (n,) is True."""
+        counts = np.diff(self.start)[keep]
+        start = np.zeros(len(counts) + 1, dtype=np.int64)
+        np.cumsum(counts, out=start[1:])
+        vkeep = np.repeat(keep, np.diff(self.start))
+        per_poly = {k: getattr(self, k)[keep] for k in
+                    ("r0", "r1", "plane", "poly_id", "pscale", "value", "normal", "refl", "anchor")}
+        per_vertex = {k: getattr(self, k)[vkeep] for k in ("vx", "vy", "vI", "vIz", "viz")}
+        return Polygons(start=start, **per_poly, **per_vertex)
+
 
 @dataclass
 class Segments:
@@ -298,11 +309,16 @@ class _PolygonBuilder:
         H = self.cam.H
         r0 = np.clip(np.ceil(ylo - 0.5), 0, H).astype(np.int64)
         r1 = np.clip(np.ceil(yhi - 0.5), 0, H).astype(np.int64)
-        plane = self.cam.depth_plane(normal, anchor) if n else np.empty((0, 3))
-        return Polygons(
+        with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+            plane = self.cam.depth_plane(normal, anchor) if n else np.empty((0, 3))
+        polys = Polygons(
             vx=np.ascontiguousarray(uv[:, 0]), vy=np.ascontiguousarray(uv[:, 1]), start=start,
-            r0=r0, r1=r1, plane=np.ascontiguousarray(plane), poly_id=ids, vI=vI, vIz=vIz, pscale=pscale, viz=viz,
-            value=value, normal=normal, refl=refl, anchor=anchor)
+            r0=r0, r1=r1, plane=np.ascontiguousarray(plane), poly_id=ids, vI=vI, vIz=vIz,
+            pscale=pscale, viz=viz, value=value, normal=normal, refl=refl, anchor=anchor)
+        # a face whose plane passes (all but) through the eye is edge-on: its depth plane is
+        # not finite and its image a line that covers no pixel centre
+        finite = np.all(np.isfinite(plane), axis=1)
+        return polys if finite.all() else polys.subset(finite)
 
 
 #: Unit-cube corner offsets in the order of pipeline.cube_vertices.

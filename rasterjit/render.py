@@ -30,6 +30,8 @@ SMALL_FRAME = 1 << 16
 #: Smallest camera-to-surface distance, relative to the scene's size, that float32 depth
 #: buffers resolve (1/z_v must stay below float32's 3.4e38).
 FLOAT32_CLEARANCE = 1e-34
+#: Largest depth-plane coefficient handed to a float32 kernel.
+FLOAT32_LIMIT = 1e36
 #: The accuracy reference: every choice at its most accurate.
 REFERENCE = dict(shading="exact", precision="float64", samples=16, lines="wu", shadows="exact")
 
@@ -108,6 +110,10 @@ def render(scene: Scene, shading: str = "bilinear", *, precision: str = "float64
         threads = 1
     with _threads(threads):
         g = geometry.build(scene, shading)
+        if ft is np.float32 and max(abs(g.ray_u).max() * W, abs(g.ray_v).max() * H,
+                                    abs(g.ray0).max()) > FLOAT32_LIMIT:
+            raise SceneError("precision='float32' cannot resolve a field of view this close to 180 "
+                             "degrees (the pixel rays leave float32's range); use precision='float64'")
         centre = _rasterize(scene, g, shading, shadows, ft, stages)
         rgb = np.zeros((H, W, 3), dtype=np.uint8)
         if samples == 1 or not len(g.faces):  # nothing to anti-alias without surfaces
@@ -158,6 +164,15 @@ def _rasterize(scene: Scene, g: geometry.FrameGeometry, shading: str, shadows: s
                   shadow=np.zeros((H, W), dtype=np.bool_))
     if not len(f):
         return s
+    if ft is np.float32:
+        # a face nearly edge-on to the eye (its plane within float32's reach of the camera)
+        # has depth-plane coefficients beyond float32's range; its image is a sliver that
+        # covers no pixel centre, so it is left out rather than handed over as inf
+        fits = np.all(np.abs(f.plane) < FLOAT32_LIMIT, axis=1)
+        if not fits.all():
+            f = f.subset(fits)
+            if not len(f):
+                return s
     vx, vy, plane = _cast(ft, f.vx, f.vy, f.plane)
     common = (vx, vy, f.start, f.r0, f.r1, plane, f.poly_id)
     if scene.light is None:

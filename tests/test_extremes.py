@@ -809,7 +809,7 @@ def test_random_scenes_render_sane_frames(data, shading, precision, samples, lin
     try:
         f = rj.render(s, shading, precision=precision, samples=samples, lines=lines, shadows=shadows)
     except rj.SceneError as e:  # the one validation error render() itself may give
-        assert precision == "float32" and "cannot resolve the camera" in str(e)
+        assert precision == "float32" and "use precision='float64'" in str(e)
         return
     assert_sane(f, s)
     assert f.stages == tuple(dict.fromkeys(f.stages))
