@@ -204,17 +204,15 @@ def _fit_points(scene: Scene, unit: float) -> np.ndarray:
     pts = [np.zeros((1, 3))]
     if scene.cubes:
         lo, hi, _ = _cube_arrays(scene, unit)
-        pts.append((lo[:, None, :] + _BITS[None] * (hi - lo)[:, None, :]).reshape(-1, 3))
+        pts.append(_box_vertices(lo, hi).reshape(-1, 3))
     if scene.axes is not None:
         pts.append(np.eye(3) * scene.axes.length / unit)
     if scene.light is not None:
         Ps = np.asarray(scene.light.position) / unit
         pts.append(Ps[None])
-        if scene.rays is not None:
-            for c in scene.cubes:
-                top = pl.cube_vertices(*pl.cube_box(c, unit))[4:]
-                R, casts = pl.shadow_point(top, Ps, pl.shadow_lambda(top, Ps))
-                pts.append(R[casts])
+        if scene.rays is not None and scene.cubes:
+            _, R, casts = _top_shadow_points(scene, unit, Ps)
+            pts.append(R[casts])
     if len(pts) == 1 and scene.ground is not None:
         pts.append(pl.ground_corners(scene.ground) / unit)
     return np.concatenate(pts)
@@ -326,6 +324,21 @@ _BITS = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0],
                   [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1]], dtype=np.float64)
 
 
+def _box_vertices(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """The 8 vertices (n, 8, 3) of n boxes, in the order of pipeline.cube_vertices."""
+    return lo[:, None, :] + _BITS[None] * (hi - lo)[:, None, :]
+
+
+def _top_shadow_points(scene: Scene, unit: float, Ps: np.ndarray
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every cube's four top vertices (4n, 3), their shadow points on the ground (eq. 1, 5)
+    and which of them cast one (the ray casts that `rays` draws)."""
+    lo, hi, _ = _cube_arrays(scene, unit)
+    top = _box_vertices(lo, hi)[:, 4:].reshape(-1, 3)
+    R, casts = pl.shadow_point(top, Ps, pl.shadow_lambda(top, Ps))
+    return top, R, casts
+
+
 def _cube_arrays(scene: Scene, unit: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Minimum and maximum corners (n, 3) of every cube, normalised, and reflectivities."""
     lo = np.array([c.corner for c in scene.cubes], dtype=np.float64).reshape(-1, 3) / unit
@@ -356,7 +369,7 @@ def _faces(scene: Scene, cam: Camera, near: float, unit: float, shading: str) ->
         lo, hi, K = _cube_arrays(scene, unit)
         gap = np.maximum(np.maximum(lo - cam.eye, 0.0), cam.eye - hi)
         order = np.argsort(np.sum(gap * gap, axis=1), kind="stable")
-        verts = lo[order, None, :] + _BITS[None] * (hi - lo)[order, None, :]   # (n, 8, 3)
+        verts = _box_vertices(lo[order], hi[order])                             # (n, 8, 3)
         quads = verts[:, pl.FACE_CORNERS]                                        # (n, 6, 4, 3)
         front = np.einsum("nfd,fd->nf", cam.eye - quads[:, :, 0], pl.FACE_NORMALS) > 0.0
         ci, fi = np.nonzero(front)
@@ -401,9 +414,7 @@ def _segments(scene: Scene, cam: Camera, near: float, unit: float) -> Segments:
         cols.append(AXIS_COLORS)
     Ps = None if scene.light is None else np.asarray(scene.light.position) / unit
     if scene.rays is not None and Ps is not None and scene.cubes:
-        lo, hi, _ = _cube_arrays(scene, unit)
-        top = (lo[:, None, :] + _BITS[None, 4:] * (hi - lo)[:, None, :]).reshape(-1, 3)
-        R, casts = pl.shadow_point(top, Ps, pl.shadow_lambda(top, Ps))
+        top, R, casts = _top_shadow_points(scene, unit, Ps)
         A += [np.broadcast_to(Ps, top.shape), top[casts]]   # light -> vertex, vertex -> shadow
         B += [top, R[casts]]
         cols.append(np.tile(RAY_COLOR, (len(top) + int(casts.sum()), 1)))
@@ -455,7 +466,7 @@ def build(scene: Scene, shading: str = "bilinear", size: tuple[int, int] | None 
     on a finer grid)."""
     cam, unit, near = setup_camera(scene, size, scale)
     ray0, ray_u, ray_v = cam.pixel_rays()
-    boxes = [pl.cube_box(c, unit) for c in scene.cubes]
+    box_lo, box_hi, _ = _cube_arrays(scene, unit)
     empty = Segments(*(np.empty(0),) * 4, np.empty((0, 3), np.uint8))
     return FrameGeometry(
         width=cam.W, height=cam.H, scale=cam.scale, unit=unit, near=near, T=cam.T_world,
@@ -463,6 +474,5 @@ def build(scene: Scene, shading: str = "bilinear", size: tuple[int, int] | None 
         shadows=_shadows(scene, cam, near, unit),
         lines=_segments(scene, cam, near, unit) if with_lines else empty,
         eye=cam.eye, light=None if scene.light is None else np.asarray(scene.light.position) / unit,
-        box_lo=np.array([b[0] for b in boxes]).reshape(-1, 3),
-        box_hi=np.array([b[1] for b in boxes]).reshape(-1, 3),
+        box_lo=box_lo, box_hi=box_hi,
         ray0=ray0, ray_u=ray_u, ray_v=ray_v)

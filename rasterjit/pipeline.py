@@ -12,7 +12,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .scene import Cube, Ground, Scene
+from .scene import Ground, Scene
 
 __all__ = [
     "CameraAngles", "camera_angles", "world_to_viewer", "to_viewer", "perspective", "to_screen",
@@ -364,16 +364,3 @@ def safe_norm(v: np.ndarray, axis: int = -1) -> np.ndarray:
     m = np.max(np.abs(v), axis=axis, keepdims=True)
     safe = np.where(m > 0.0, m, 1.0)
     return (np.sqrt(np.sum((v / safe) ** 2, axis=axis, keepdims=True)) * m).squeeze(axis)
-
-
-def box_distance(lo, hi, p) -> float:
-    """Euclidean distance from point p to the box [lo, hi] (0 inside)."""
-    d = np.maximum(np.maximum(np.asarray(lo) - p, 0.0), np.asarray(p) - np.asarray(hi))
-    return float(np.sqrt(np.sum(d * d)))
-
-
-def cube_box(cube: Cube, unit: float = 1.0) -> tuple[tuple[float, ...], tuple[float, ...]]:
-    """The cube's minimum and maximum corners divided by unit."""
-    lo = tuple(c / unit for c in cube.corner)
-    hi = tuple(c / unit for c in cube.far_corner)
-    return lo, hi

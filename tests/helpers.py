@@ -3,7 +3,21 @@ import dataclasses
 import subprocess
 import sys
 
+import math
+
+import numpy as np
+
 import rasterjit as rj
+
+
+def rotation(eye) -> np.ndarray:
+    """The 3 x 3 block of T (CONVENTIONS), theta = 0 on the z axis, written independently of
+    rasterjit.pipeline for the tests."""
+    xe, ye, ze = eye
+    rho, h = math.hypot(xe, ye, ze), math.hypot(xe, ye)
+    st_, ct = (ye / h, xe / h) if h > 0 else (0.0, 1.0)
+    sp, cp = h / rho, ze / rho
+    return np.array([[-st_, ct, 0.0], [-cp * ct, -cp * st_, sp], [-sp * ct, -sp * st_, -cp]])
 
 
 def with_scale(scene: rj.Scene, scale: float) -> rj.Scene:

@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 import pytest
+from helpers import rotation
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
@@ -54,15 +55,6 @@ def scaled(s: rj.Scene, k: float, scale="keep") -> rj.Scene:
         cubes=tuple(rj.Cube(corner=v(c.corner), size=v(c.size), reflectivity=c.reflectivity)
                     for c in s.cubes),
         axes=None if s.axes is None else rj.Axes(k * s.axes.length), rays=s.rays)
-
-
-def rotation(eye) -> np.ndarray:
-    """The 3 x 3 block of T (CONVENTIONS), theta = 0 on the z axis."""
-    xe, ye, ze = eye
-    rho, h = math.hypot(xe, ye, ze), math.hypot(xe, ye)
-    st_, ct = (ye / h, xe / h) if h > 0 else (0.0, 1.0)
-    sp, cp = h / rho, ze / rho
-    return np.array([[-st_, ct, 0.0], [-cp * ct, -cp * st_, sp], [-sp * ct, -sp * st_, -cp]])
 
 
 def viewer(s: rj.Scene, pts) -> np.ndarray:

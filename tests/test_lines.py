@@ -4,7 +4,6 @@ import sys
 import textwrap
 
 import numpy as np
-import pytest
 
 from rasterjit.kernels import draw_lines
 

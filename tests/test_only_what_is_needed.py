@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import rotation
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -211,15 +212,6 @@ def test_a_ground_seen_from_below_is_not_rasterized():
     assert 0 not in g.faces.poly_id.tolist()
 
 
-def _rotation(eye) -> np.ndarray:
-    """The 3 x 3 block of T (CONVENTIONS), theta = 0 on the z axis."""
-    xe, ye, ze = eye
-    rho, h = math.hypot(xe, ye, ze), math.hypot(xe, ye)
-    st_, ct = (ye / h, xe / h) if h > 0 else (0.0, 1.0)
-    sp, cp = h / rho, ze / rho
-    return np.array([[-st_, ct, 0.0], [-cp * ct, -cp * st_, sp], [-sp * ct, -sp * st_, -cp]])
-
-
 coord = st.floats(-400, 400, allow_nan=False)
 
 
@@ -236,7 +228,7 @@ def test_random_scenes_rasterize_only_front_facing_on_screen_faces(eye, n, data,
     g = assert_only_visible_faces(s, shading)
     # every face known to be fully in front and wholly on the screen is there
     present = {(int(g.faces.poly_id[i]),) + _face_of(g.faces, i, s)[:2] for i in range(len(g.faces))}
-    R = _rotation(eye)
+    R = rotation(eye)
     for k, c in enumerate(cubes, start=1):
         lo, hi = np.asarray(c.corner), np.asarray(c.far_corner)
         for axis in range(3):
