@@ -6,7 +6,7 @@
   64-entry table of previous pixels and the last pixel); the state is reset at
   the start of every packet so each packet stands alone.
 
-:func:`split_rect` cuts a rectangle into packets of at most ``max_data`` bytes of
+:func:`code_blocks` cuts rectangles into packets of at most ``max_data`` bytes of
 pixel data, each a self-contained window, and keeps per packet the smaller of
 the two codings.
 """
@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["qoi_encode", "qoi_decode", "raw_encode", "raw_decode", "split_rect",
+__all__ = ["qoi_encode", "qoi_decode", "raw_encode", "raw_decode", "code_blocks",
            "QOI_OK", "QOI_OVERRUN", "QOI_UNDERRUN", "QOI_TRUNCATED"]
 
 QOI_OK, QOI_OVERRUN, QOI_UNDERRUN, QOI_TRUNCATED = 0, 1, 2, 3
@@ -241,17 +241,39 @@ def _split_rows(img, max_data, out, strips):
     return k
 
 
-def split_rect(img: np.ndarray, max_data: int, allow_qoi: bool = True):
-    """Cut a (h, w) RGB565 block into packets: yields ``(row0, nrows, coding, data)``.
+@njit(cache=True)
+def code_blocks(frame, blocks, max_data):
+    """Cut blocks ``(x, y, w, h)`` of a (H, W) RGB565 frame into packets of whole rows
+    whose qoi565 code fits ``max_data`` bytes (``max_data < 0``: raw only).
 
-    ``w * 2 <= max_data`` is required (a raw row must always fit); the caller
-    cuts wider rectangles into columns first (PROTOCOL section 7)."""
-    img = np.ascontiguousarray(img, dtype=np.uint16)
-    h, w = img.shape
-    if w * 2 > max_data:
-        raise ValueError(f"a row of {w} pixels does not fit {max_data} bytes of pixel data")
-    out = np.empty(h * w * 3 + 8 * h + 8, np.uint8)
-    strips = np.zeros((h, 5), np.int64)
-    n = _split_rows(img, max_data if allow_qoi else -1, out, strips)
-    for row0, nrows, coding, off, nbytes in strips[:n]:
-        yield int(row0), int(nrows), int(coding), out[off:off + nbytes].tobytes()
+    Returns ``(code, strips)``: ``strips[k] = (x, y, w, nrows, coding, offset, nbytes)``
+    and the packet's pixel data is ``code[offset:offset + nbytes]``.  The caller keeps
+    every block inside the frame with ``w * 2 <= |max_data|`` (a raw row always fits;
+    PROTOCOL section 7)."""
+    size = 8
+    nrows = 0
+    for i in range(blocks.shape[0]):
+        size += blocks[i, 2] * blocks[i, 3] * 3 + 8 * blocks[i, 3] + 8
+        nrows += blocks[i, 3]
+    out = np.empty(size, np.uint8)
+    strips = np.empty((nrows, 7), np.int64)
+    rows = np.empty((frame.shape[0], 5), np.int64)
+    k = 0
+    o = 0
+    for i in range(blocks.shape[0]):
+        x, y, w, h = blocks[i, 0], blocks[i, 1], blocks[i, 2], blocks[i, 3]
+        img = np.ascontiguousarray(frame[y:y + h, x:x + w])
+        n = _split_rows(img, max_data, out[o:], rows)
+        end = o
+        for j in range(n):
+            strips[k, 0] = x
+            strips[k, 1] = y + rows[j, 0]
+            strips[k, 2] = w
+            strips[k, 3] = rows[j, 1]
+            strips[k, 4] = rows[j, 2]
+            strips[k, 5] = o + rows[j, 3]
+            strips[k, 6] = rows[j, 4]
+            end = max(end, strips[k, 5] + strips[k, 6])
+            k += 1
+        o = end
+    return out, strips[:k]

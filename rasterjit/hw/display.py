@@ -15,14 +15,14 @@ import struct
 import time
 from collections import deque
 from dataclasses import asdict, dataclass
-from typing import Any
+from typing import Any, Iterator
 
 import numpy as np
 
 from . import protocol as P
 from numba import njit
 
-from .coding import split_rect
+from .coding import code_blocks
 from .st7735 import rgb888_to_rgb565
 
 __all__ = ["Display", "FrameStats", "LinkError", "LinkTimeout", "DeviceRejected", "FrameError",
@@ -81,17 +81,24 @@ def to_rgb565(frame: Any) -> np.ndarray:
 
 
 @njit(cache=True)
-def _dirty_rects(mask, band, gap, out):
-    """Numba core of :func:`dirty_rects`; fills ``out[k] = (x, y, w, h)``, returns k."""
-    height, width = mask.shape
+def _changed_rects(a, b, band, gap, cols, out):
+    """Numba core of :func:`dirty_rects` over ``a != b``; fills ``out[k] = (x, y, w, h)``
+    and returns ``(k, changed pixels)``.  ``cols`` is scratch of ``a.shape[1]`` bools."""
+    height, width = a.shape
     k = 0
+    changed = 0
     for y0 in range(0, height, band):
         y1 = min(height, y0 + band)
+        cols[:] = False
+        for yy in range(y0, y1):
+            for x in range(width):
+                if a[yy, x] != b[yy, x]:
+                    cols[x] = True
+                    changed += 1
         band_start = k
         x = 0
         while x < width:
-            # next changed column of this band
-            while x < width and not mask[y0:y1, x].any():
+            while x < width and not cols[x]:     # next changed column of this band
                 x += 1
             if x == width:
                 break
@@ -99,15 +106,17 @@ def _dirty_rects(mask, band, gap, out):
             last = x
             x += 1
             while x < width and x - last <= gap:
-                if mask[y0:y1, x].any():
+                if cols[x]:
                     last = x
                 x += 1
             x1 = last + 1
             top, bottom = y1, y0
             for yy in range(y0, y1):
-                if mask[yy, x0:x1].any():
-                    top = min(top, yy)
-                    bottom = yy + 1
+                for xx in range(x0, x1):
+                    if a[yy, xx] != b[yy, xx]:
+                        top = min(top, yy)
+                        bottom = yy + 1
+                        break
             merged = False
             for r in range(band_start):      # a rect above, ending where this one starts
                 if out[r, 0] == x0 and out[r, 2] == x1 - x0 and out[r, 1] + out[r, 3] == top:
@@ -118,7 +127,41 @@ def _dirty_rects(mask, band, gap, out):
                 out[k, 0], out[k, 1], out[k, 2], out[k, 3] = x0, top, x1 - x0, bottom - top
                 k += 1
             x = x1
-    return k
+    return k, changed
+
+
+@njit(cache=True)
+def _changed_rect_array(a, b, band, gap):
+    """``(rects, changed pixels)`` of ``a != b``: rects as an (n, 4) array of (x, y, w, h)."""
+    height, width = a.shape
+    out = np.empty(((height + band - 1) // band * (width // 2 + 1), 4), np.int64)
+    k, changed = _changed_rects(a, b, band, gap, np.empty(width, np.bool_), out)
+    return out[:k], changed
+
+
+@njit(cache=True)
+def _column_blocks(rects, col_max):
+    """``rects`` cut into blocks at most ``col_max`` pixels wide (a raw row fits a packet)."""
+    n = 0
+    for i in range(rects.shape[0]):
+        n += (rects[i, 2] + col_max - 1) // col_max
+    blocks = np.empty((n, 4), np.int64)
+    k = 0
+    for i in range(rects.shape[0]):
+        x, y, w, h = rects[i, 0], rects[i, 1], rects[i, 2], rects[i, 3]
+        for cx in range(x, x + w, col_max):
+            blocks[k, 0], blocks[k, 1], blocks[k, 2], blocks[k, 3] = cx, y, min(col_max, x + w - cx), h
+            k += 1
+    return blocks
+
+
+@njit(cache=True)
+def _delta_kernel(frame, reference, col_max, max_data):
+    """Changed rectangles of ``frame`` against ``reference``, coded, in one call:
+    ``(rect count, changed pixels, code, strips)`` (see :func:`~rasterjit.hw.coding.code_blocks`)."""
+    rects, changed = _changed_rect_array(frame, reference, 8, 12)
+    code, strips = code_blocks(frame, _column_blocks(rects, col_max), max_data)
+    return rects.shape[0], changed, code, strips
 
 
 def dirty_rects(mask: np.ndarray, band: int = 8, gap: int = 12) -> list[tuple[int, int, int, int]]:
@@ -126,9 +169,8 @@ def dirty_rects(mask: np.ndarray, band: int = 8, gap: int = 12) -> list[tuple[in
     column spans per band of rows (merged when less than ``gap`` columns apart), trimmed
     to their changed rows, joined with an equal-width rectangle right above."""
     mask = np.ascontiguousarray(mask, dtype=np.bool_)
-    out = np.zeros((mask.shape[0] * (mask.shape[1] // 2 + 1) + 1, 4), np.int64)
-    n = _dirty_rects(mask, band, gap, out)
-    return [tuple(int(v) for v in r) for r in out[:n]]
+    rects, _ = _changed_rect_array(mask, np.zeros_like(mask), band, gap)
+    return [tuple(r) for r in rects.tolist()]
 
 
 def plan_frame(frame: np.ndarray, reference: np.ndarray | None, max_payload: int,
@@ -138,37 +180,40 @@ def plan_frame(frame: np.ndarray, reference: np.ndarray | None, max_payload: int
     Returns ``(payloads, rect count, changed pixels)``.  Each payload is at most
     ``max_payload`` bytes and the smaller of raw and qoi565; the update is the
     cheaper of the changed rectangles and the whole frame (PROTOCOL section 7)."""
-    whole = [(0, 0, frame.shape[1], frame.shape[0])]
-    if reference is None:
-        return _plan_rects(frame, whole, max_payload, allow_qoi), 1, frame.size
-    mask = frame != reference
-    changed = int(mask.sum())
-    rects = dirty_rects(mask)
-    delta = _plan_rects(frame, rects, max_payload, allow_qoi)
-    if changed < frame.size // 16:   # a small change: the whole frame cannot be cheaper in practice
-        return delta, len(rects), changed
-    full = _plan_rects(frame, whole, max_payload, allow_qoi)
-    if _payload_cost(delta) <= _payload_cost(full):
-        return delta, len(rects), changed
-    return full, 1, changed
+    payloads, rects, changed = _plan_lazily(frame, reference, max_payload, allow_qoi)
+    return list(payloads), rects, changed
 
 
-def _payload_cost(payloads: list[bytes]) -> int:
-    """Approximate wire bytes: payload, header, CRC, COBS code bytes, delimiter."""
-    return sum(len(p) + 9 + len(p) // 254 for p in payloads)
-
-
-def _plan_rects(frame: np.ndarray, rects, max_payload: int, allow_qoi: bool) -> list[bytes]:
+def _plan_lazily(frame: np.ndarray, reference: np.ndarray | None, max_payload: int,
+                 allow_qoi: bool) -> tuple[Iterator[bytes], int, int]:
+    """:func:`plan_frame` with the payloads made as they are taken, so the first packet
+    can be on the wire while the rest are made."""
     max_data = max_payload - P.RECT_HEADER
-    col_max = max_data // 2
-    out: list[bytes] = []
-    for x, y, w, h in rects:
-        for cx in range(x, x + w, col_max):
-            cw = min(col_max, x + w - cx)
-            block = frame[y:y + h, cx:cx + cw]
-            for row0, nrows, coding, data in split_rect(block, max_data, allow_qoi):
-                out.append(P.rect_payload(cx, y + row0, cw, nrows, coding, data))
-    return out
+    qoi_max = max_data if allow_qoi else -1
+    if reference is None:
+        return _payloads_of(*_whole_frame(frame, max_data, qoi_max)), 1, frame.size
+    nrects, changed, *delta = _delta_kernel(frame, reference, max_data // 2, qoi_max)
+    if changed >= frame.size // 16:   # a large change: the whole frame may be cheaper
+        full = _whole_frame(frame, max_data, qoi_max)
+        if _payload_cost(full[1]) < _payload_cost(delta[1]):
+            return _payloads_of(*full), 1, int(changed)
+    return _payloads_of(*delta), int(nrects), int(changed)
+
+
+def _whole_frame(frame: np.ndarray, max_data: int, qoi_max: int) -> tuple[np.ndarray, np.ndarray]:
+    whole = np.array([[0, 0, frame.shape[1], frame.shape[0]]], np.int64)
+    return code_blocks(frame, _column_blocks(whole, max_data // 2), qoi_max)
+
+
+def _payload_cost(strips: np.ndarray) -> int:
+    """Approximate wire bytes: payload, header, CRC, COBS code bytes, delimiter."""
+    n = strips[:, 6] + P.RECT_HEADER
+    return int((n + 9 + n // 254).sum())
+
+
+def _payloads_of(code: np.ndarray, strips: np.ndarray) -> Iterator[bytes]:
+    for x, y, w, h, coding, off, nbytes in strips.tolist():
+        yield P.rect_payload(x, y, w, h, coding, code[off:off + nbytes].tobytes())
 
 
 def wire_size(ptype: int, payload: bytes) -> int:
@@ -177,6 +222,26 @@ def wire_size(ptype: int, payload: bytes) -> int:
 
 
 _POLL = 0.01   # serial read timeout; _receive loops until its own deadline
+
+
+class _Queue:
+    """The packets of one frame still to send: RECTs coded when taken, then the EOF."""
+
+    def __init__(self, payloads: Iterator[bytes], eof: bytes) -> None:
+        self._payloads = payloads
+        self._eof: bytes | None = eof
+
+    def __bool__(self) -> bool:
+        return self._eof is not None
+
+    def popleft(self) -> tuple[int, bytes]:
+        payload = next(self._payloads, None)
+        if payload is not None:
+            return P.T_RECT, payload
+        if self._eof is None:
+            raise IndexError("no packets left")
+        eof, self._eof = self._eof, None
+        return P.T_EOF, eof
 
 
 class _Reset(Exception):
@@ -227,8 +292,7 @@ class Display:
             self.ser.close()
             raise
         self.packet_size = self._initial_packet_size()
-        list(split_rect(np.zeros((1, 1), np.uint16), 64))   # load the JIT-compiled code now
-        dirty_rects(np.ones((1, 1), bool))
+        _plan_lazily(np.zeros((1, 1), np.uint16), np.ones((1, 1), np.uint16), 64, True)   # load the JIT code
 
     # -- public -------------------------------------------------------------
     @property
@@ -318,11 +382,11 @@ class Display:
         resets_left = 8
         while True:
             self._frame_id = (self._frame_id + 1) & 0xFFFFFFFF or 1
-            payloads, stats.rects, stats.changed_pixels = plan_frame(
+            payloads, stats.rects, stats.changed_pixels = _plan_lazily(
                 px, self.reference, self.packet_size, self.allow_qoi)
             stats.full = self.reference is None
             stats.frame = self._frame_id
-            packets = [(P.T_RECT, p) for p in payloads] + [(P.T_EOF, struct.pack("<I", self._frame_id))]
+            packets = _Queue(payloads, struct.pack("<I", self._frame_id))
             try:
                 return self._transfer(packets, stats)
             except _Reset:
@@ -336,7 +400,7 @@ class Display:
 
     def _transfer(self, packets: list[tuple[int, bytes]], stats: FrameStats) -> None:
         """Selective repeat in a credit window until the device reports the frame done."""
-        queue = deque(packets)
+        queue = packets
         inflight: dict[int, _Inflight] = {}
         retx: deque[int] = deque()
         last_progress = time.monotonic()
@@ -358,21 +422,22 @@ class Display:
             done = not queue and not inflight and self._frames_done == self._frame_id
 
     def _send_ready(self, queue, inflight, retx, stats: FrameStats) -> None:
-        """Resend what was lost, then fill the credit window; one write for all of it."""
+        """Resend what was lost (one write), then fill the credit window, writing each new
+        packet as soon as it is coded, so the link is busy while the next one is made."""
         out: list[bytes] = []
         while retx:
             seq = retx.popleft()
             if seq in inflight:
                 out.append(self._send(seq, inflight[seq], stats, again=True))
+        if out:
+            self._write(b"".join(out))
         while queue and len(inflight) < self.window and self._in_window(inflight):
             ptype, payload = queue.popleft()
             seq = self._next_seq
             self._next_seq = (seq + 1) & 0xFFFF
             item = _Inflight(ptype, payload, P.frame(P.build_body(ptype, seq, payload)), 0, 0.0, 0)
             inflight[seq] = item
-            out.append(self._send(seq, item, stats, again=False))
-        if out:
-            self._write(b"".join(out))
+            self._write(self._send(seq, item, stats, again=False))
 
     def _in_window(self, inflight: dict[int, _Inflight]) -> bool:
         if not inflight:

@@ -61,13 +61,19 @@ class Pacer:
         self._next = max(self._next, time.monotonic())
 
     def arrive(self, n: int) -> None:
-        """Wait until ``n`` more bytes have come down the line."""
+        """Wait until ``n`` more bytes have come down the line: sleep, then spin the
+        last :data:`SPIN` seconds (a sleep wakes 40-100 us late, a UART does not)."""
         if self.rate <= 0:
             return
         self._next += n / self.rate
         delay = self._next - time.monotonic()
-        if delay > 0:
-            time.sleep(delay)
+        if delay > SPIN:
+            time.sleep(delay - SPIN)
+        while time.monotonic() < self._next:
+            pass
+
+
+SPIN = 0.00015   # seconds of a pacing delay spent spinning instead of sleeping
 
 
 class Faults:
@@ -234,9 +240,14 @@ class Emulator:
             return True
         if not data:
             return False
-        self.pacer.arrive(len(data))
-        self.receive(data)
-        self._flush()
+        pos = 0
+        while pos < len(data):   # a device answers a packet when its last byte is in
+            z = data.find(b"\x00", pos)
+            end = len(data) if z < 0 else z + 1
+            self.pacer.arrive(end - pos)
+            self.receive(data[pos:end])
+            self._flush()
+            pos = end
         return True
 
     def serve_pty(self, announce: Callable[[str], None]) -> None:

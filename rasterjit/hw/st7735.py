@@ -13,6 +13,7 @@ counted, as the chip ignores them.
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 __all__ = ["ST7735", "GRAM_COLS", "GRAM_ROWS", "MADCTL_MY", "MADCTL_MX", "MADCTL_MV",
            "MADCTL_ML", "MADCTL_BGR", "MADCTL_MH", "ROTATIONS", "rgb565_to_rgb888",
@@ -40,6 +41,33 @@ def rgb888_to_rgb565(rgb: np.ndarray) -> np.ndarray:
     """(..., 3) uint8 -> (...,) uint16 RGB565 (keeps the top bits)."""
     rgb = np.asarray(rgb, np.uint16)
     return ((rgb[..., 0] >> 3) << 11 | (rgb[..., 1] >> 2) << 5 | (rgb[..., 2] >> 3)).astype(np.uint16)
+
+
+@njit(cache=True)
+def _store_run(gram, rgb, counter, xs, ys, ww, wh, madctl):
+    """Write ``rgb[k]`` at RAMWR address ``counter + k`` of the window (``xs``, ``ys``,
+    ``ww`` x ``wh``, wrapping) through ``madctl``; returns how many fell outside the GRAM."""
+    rows, cols = gram.shape[0], gram.shape[1]
+    dropped = 0
+    for k in range(rgb.shape[0]):
+        i = counter + k
+        x = xs + i % ww
+        y = ys + (i // ww) % wh
+        if madctl & MADCTL_MV:
+            pc, pr = y, x
+        else:
+            pc, pr = x, y
+        if madctl & MADCTL_MX:
+            pc = cols - 1 - pc
+        if madctl & MADCTL_MY:
+            pr = rows - 1 - pr
+        if 0 <= pc < cols and 0 <= pr < rows:
+            gram[pr, pc, 0] = rgb[k, 0]
+            gram[pr, pc, 1] = rgb[k, 1]
+            gram[pr, pc, 2] = rgb[k, 2]
+        else:
+            dropped += 1
+    return dropped
 
 
 class ST7735:
@@ -141,16 +169,10 @@ class ST7735:
         ww, wh = self.xe - self.xs + 1, self.ye - self.ys + 1
         if ww <= 0 or wh <= 0:
             self.dropped_writes += n
-            self._counter += n
-            return
-        i = self._counter + np.arange(n)
+        else:
+            self.dropped_writes += int(_store_run(self.gram, np.ascontiguousarray(rgb), self._counter,
+                                                  self.xs, self.ys, ww, wh, self.madctl))
         self._counter += n
-        x = self.xs + i % ww
-        y = self.ys + (i // ww) % wh
-        pc, pr = self.physical(x, y)
-        ok = (pc >= 0) & (pc < GRAM_COLS) & (pr >= 0) & (pr < GRAM_ROWS)
-        self.dropped_writes += int(n - ok.sum())
-        self.gram[pr[ok], pc[ok]] = rgb[ok]
 
     def physical(self, x, y):
         """GRAM (column, row) of logical address (x, y) under the current MADCTL."""
