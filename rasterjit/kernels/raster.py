@@ -322,15 +322,22 @@ def shadow_rays(ids, inv_z, intensity, shadow, eye, light, ray0, ray_u, ray_v, l
                         break
 
 
+#: Pixels of the colour pattern :func:`fill_flat` copies a span from (a span is a few memcpys).
+PATTERN = 64
+
+
 @njit(parallel=PARALLEL, cache=CACHE)
 def fill_flat(rgb, vx, vy, start, colors):
-    """Flat-colour fill of convex polygons into an (H, W, 3) uint8 image, later polygons
-    over earlier ones; the same fill rule as every kernel here.  Coordinates may be any
-    finite float64 values: spans are clipped to the screen."""
+    """Flat-colour fill of convex polygons into a C-contiguous (H, W, 3) uint8 image, later
+    polygons over earlier ones; the same fill rule as every kernel here.  Coordinates may be
+    any finite float64 values: spans are clipped to the screen.  A span is copied from a
+    :data:`PATTERN`-pixel run of its colour, so it is filled at memcpy speed."""
     H, W = rgb.shape[0], rgb.shape[1]
+    flat = rgb.reshape(-1)
     n = len(start) - 1
     r0 = np.empty(n, np.int64)
     r1 = np.empty(n, np.int64)
+    pattern = np.empty((n, 3 * PATTERN), np.uint8)
     for f in range(n):
         lo = np.inf
         hi = -np.inf
@@ -338,6 +345,11 @@ def fill_flat(rgb, vx, vy, start, colors):
             lo = min(lo, vy[i])
             hi = max(hi, vy[i])
         r0[f], r1[f] = col_range(lo, hi, H)
+        for c in range(PATTERN):
+            pattern[f, 3 * c] = colors[f, 0]
+            pattern[f, 3 * c + 1] = colors[f, 1]
+            pattern[f, 3 * c + 2] = colors[f, 2]
+    chunk = 3 * PATTERN
     for t in prange(STRIPES):
         for row in range(t, H, STRIPES):
             yc = row + 0.5
@@ -348,8 +360,12 @@ def fill_flat(rgb, vx, vy, start, colors):
                 if not ok:
                     continue
                 c0, c1 = col_range(xl, xr, W)
-                c_r, c_g, c_b = colors[f, 0], colors[f, 1], colors[f, 2]
-                for col in range(c0, c1):
-                    rgb[row, col, 0] = c_r
-                    rgb[row, col, 1] = c_g
-                    rgb[row, col, 2] = c_b
+                if c1 <= c0:
+                    continue
+                o = (row * W + c0) * 3
+                end = (row * W + c1) * 3
+                pf = pattern[f]
+                while o + chunk <= end:
+                    flat[o:o + chunk] = pf
+                    o += chunk
+                flat[o:end] = pf[:end - o]
