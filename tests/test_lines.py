@@ -119,3 +119,31 @@ def test_a_thousand_far_lines_finish_quickly():
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert int(r.stdout) > 1000 * 500  # each crosses the screen: hundreds of pixels a line
+
+
+def test_many_overlapping_segments_draw_as_one_call_per_segment_in_order():
+    """The kernels share rows among threads in bands; every pixel must still end as if the
+    segments were drawn one after the other (later over earlier, Wu blends in order),
+    for any thread count, including segments that cross band edges and leave the screen."""
+    import numba
+
+    from rasterjit.kernels import draw_lines_wu
+    rng = np.random.default_rng(7)
+    H, W, n = 61, 97, 400
+    x = rng.uniform(-20, W + 20, (n, 2))
+    y = rng.uniform(-20, H + 20, (n, 2))
+    colors = rng.integers(0, 256, (n, 3)).astype(np.uint8)
+    for kernel in (draw_lines, draw_lines_wu):
+        one_by_one = np.full((H, W, 3), 40, np.uint8)
+        for i in range(n):
+            kernel(one_by_one, x[i:i + 1, 0].copy(), y[i:i + 1, 0].copy(), x[i:i + 1, 1].copy(),
+                   y[i:i + 1, 1].copy(), colors[i:i + 1])
+        before = numba.get_num_threads()
+        try:
+            for threads in sorted({1, before}):
+                numba.set_num_threads(threads)
+                img = np.full((H, W, 3), 40, np.uint8)
+                kernel(img, x[:, 0].copy(), y[:, 0].copy(), x[:, 1].copy(), y[:, 1].copy(), colors)
+                assert np.array_equal(img, one_by_one), (kernel.__name__, threads)
+        finally:
+            numba.set_num_threads(before)

@@ -6,15 +6,20 @@ minor coordinate rounded from the exact line (the pixels integer Bresenham picks
 endpoints).  ``draw_lines_wu``: Xiaolin Wu's anti-aliased line: at every major-axis pixel
 the two pixels straddling the exact line share its coverage, blended over the image.
 
+The kernels run rows in parallel: the screen is cut into bands of rows, a thread draws
+only the pixels of its bands, and every pixel sees its segments in the serial order, so
+the picture is the same for any number of threads.
+
 Each segment is first clipped analytically to the screen (in floating point, before any
 conversion to an index), so endpoints at +-1e12 cost only the pixels on the screen, and no
 pixel outside is ever written.
 """
 import math
 
-from numba import njit
+import numpy as np
+from numba import njit, prange
 
-from ._config import CACHE
+from ._config import CACHE, PARALLEL
 
 
 @njit(cache=CACHE, inline="always")
@@ -92,45 +97,110 @@ def _prepare(rgb, x0, y0, x1, y1, margin):
     return finite and lo <= hi, a0, b0, a1, b1, nm, x_major, lo, hi, m
 
 
-@njit(cache=CACHE)
+@njit(parallel=PARALLEL, cache=CACHE)
+def _prepare_all(rgb, x0, y0, x1, y1, margin):
+    """:func:`_prepare` of every segment: ``kind[i]`` (0 off the screen, 1 x-major,
+    2 y-major) and ``seg[i] = (a0, b0, a1, nm, lo, hi, m)``."""
+    n = len(x0)
+    kind = np.zeros(n, np.int8)
+    seg = np.empty((n, 7))
+    for i in prange(n):
+        ok, a0, b0, a1, b1, nm, x_major, lo, hi, m = _prepare(rgb, x0[i], y0[i], x1[i], y1[i], margin)
+        if ok:
+            kind[i] = 1 if x_major else 2
+            seg[i, 0], seg[i, 1], seg[i, 2], seg[i, 3] = a0, b0, a1, nm
+            seg[i, 4], seg[i, 5], seg[i, 6] = lo, hi, m
+    return kind, seg
+
+
+@njit(cache=CACHE, inline="always")
+def _band_range(kind, a0, b0, lo, hi, m, r0, r1, reach):
+    """Major-axis pixels [k0, k1] of a segment that can touch rows r0:r1: for a y-major
+    segment the rows themselves; for an x-major one the k whose minor coordinate
+    b0 + (k - a0) m lies within ``reach`` rows of the band (a safe superset; the
+    caller tests each pixel's row)."""
+    if kind == 2:
+        return max(lo, float(r0)), min(hi, float(r1 - 1))
+    if m == 0.0:
+        inside = r0 - reach <= b0 <= r1 + reach
+        return (lo, hi) if inside else (1.0, 0.0)
+    ka = a0 + (r0 - reach - b0) / m
+    kb = a0 + (r1 + reach - b0) / m
+    if ka > kb:
+        ka, kb = kb, ka
+    return max(lo, math.floor(_clamp(ka, lo - 1.0, hi + 1.0))), min(hi, math.ceil(_clamp(kb, lo - 1.0, hi + 1.0)))
+
+
+#: Row bands the line kernels deal to threads (each pixel's row decides its band, so every
+#: pixel sees its segments in order, as a serial loop would).
+BANDS = 8
+
+
+@njit(cache=CACHE, inline="always")
+def _bands(H):
+    return min(H, BANDS)
+
+
+@njit(parallel=PARALLEL, cache=CACHE)
 def draw_lines(rgb, x0, y0, x1, y1, colors):
     """Draw segments (x0, y0) -> (x1, y1) (screen pixels, centres at +0.5) into the
     (H, W, 3) uint8 image with colours (n, 3) uint8; later segments over earlier ones.
-    Non-finite endpoints are skipped."""
-    for i in range(len(x0)):
-        ok, a0, b0, a1, b1, nm, x_major, lo, hi, m = _prepare(rgb, x0[i], y0[i], x1[i], y1[i], 0.0)
-        if not ok:
-            continue
-        c0, c1, c2 = colors[i, 0], colors[i, 1], colors[i, 2]
-        for k in range(int(lo), int(hi) + 1):
-            b = math.floor(b0 + (k - a0) * m + 0.5)
-            if b < 0.0 or b > nm - 1.0:
+    Non-finite endpoints are skipped.  Threads share the rows in bands."""
+    H = rgb.shape[0]
+    kind, seg = _prepare_all(rgb, x0, y0, x1, y1, 0.0)
+    nb = _bands(H)
+    for t in prange(nb):
+        r0 = t * H // nb
+        r1 = (t + 1) * H // nb
+        for i in range(len(x0)):
+            if kind[i] == 0:
                 continue
-            _put(rgb, k, int(b), x_major, c0, c1, c2)
+            a0, b0, nm, lo, hi, m = seg[i, 0], seg[i, 1], seg[i, 3], seg[i, 4], seg[i, 5], seg[i, 6]
+            k0, k1 = _band_range(kind[i], a0, b0, lo, hi, m, r0, r1, 1.0)
+            x_major = kind[i] == 1
+            c0, c1, c2 = colors[i, 0], colors[i, 1], colors[i, 2]
+            for k in range(int(k0), int(k1) + 1):
+                b = math.floor(b0 + (k - a0) * m + 0.5)
+                if b < 0.0 or b > nm - 1.0:
+                    continue
+                if x_major and (b < r0 or b >= r1):
+                    continue
+                _put(rgb, k, int(b), x_major, c0, c1, c2)
 
 
-@njit(cache=CACHE)
+@njit(parallel=PARALLEL, cache=CACHE)
 def draw_lines_wu(rgb, x0, y0, x1, y1, colors):
     """Anti-aliased segments (Xiaolin Wu): at every major-axis pixel k the exact line's
     minor coordinate b splits its coverage between pixels floor(b) and floor(b) + 1
     (weights 1 - frac, frac), scaled at the two ends by the part of pixel k the segment
-    spans; each pixel is blended towards the colour by its weight."""
-    for i in range(len(x0)):
-        ok, a0, b0, a1, b1, nm, x_major, lo, hi, m = _prepare(rgb, x0[i], y0[i], x1[i], y1[i], 1.0)
-        if not ok:
-            continue
-        c0, c1, c2 = colors[i, 0], colors[i, 1], colors[i, 2]
-        for k in range(int(lo), int(hi) + 1):
-            span = min(a1, k + 0.5) - max(a0, k - 0.5)
-            if a1 == a0:
-                span = 1.0
-            if span <= 0.0:
+    spans; each pixel is blended towards the colour by its weight.  Threads share the
+    rows in bands."""
+    H = rgb.shape[0]
+    kind, seg = _prepare_all(rgb, x0, y0, x1, y1, 1.0)
+    nb = _bands(H)
+    for t in prange(nb):
+        r0 = t * H // nb
+        r1 = (t + 1) * H // nb
+        for i in range(len(x0)):
+            if kind[i] == 0:
                 continue
-            span = min(span, 1.0)
-            b = b0 + (k - a0) * m
-            j = math.floor(b)
-            frac = b - j
-            if 0.0 <= j <= nm - 1.0:
-                _blend(rgb, k, int(j), x_major, c0, c1, c2, (1.0 - frac) * span)
-            if 0.0 <= j + 1.0 <= nm - 1.0:
-                _blend(rgb, k, int(j) + 1, x_major, c0, c1, c2, frac * span)
+            a0, b0, a1, nm, lo, hi, m = seg[i, 0], seg[i, 1], seg[i, 2], seg[i, 3], seg[i, 4], seg[i, 5], seg[i, 6]
+            k0, k1 = _band_range(kind[i], a0, b0, lo, hi, m, r0, r1, 2.0)
+            x_major = kind[i] == 1
+            c0, c1, c2 = colors[i, 0], colors[i, 1], colors[i, 2]
+            for k in range(int(k0), int(k1) + 1):
+                span = min(a1, k + 0.5) - max(a0, k - 0.5)
+                if a1 == a0:
+                    span = 1.0
+                if span <= 0.0:
+                    continue
+                span = min(span, 1.0)
+                b = b0 + (k - a0) * m
+                j = math.floor(b)
+                frac = b - j
+                lo_row = 0.0 if not x_major else max(0.0, float(r0))
+                hi_row = nm - 1.0 if not x_major else min(nm - 1.0, float(r1 - 1))
+                if lo_row <= j <= hi_row:
+                    _blend(rgb, k, int(j), x_major, c0, c1, c2, (1.0 - frac) * span)
+                if lo_row <= j + 1.0 <= hi_row:
+                    _blend(rgb, k, int(j) + 1, x_major, c0, c1, c2, frac * span)
