@@ -17,7 +17,7 @@ class Frame:
     - ``intensity`` (H, W, 3) float64: the raw seed value I_c = K_c cos(phi)/|r|^2 (seed
       eq. 3) before post-processing; 0 where unlit, shadowed or without a light, NaN on the
       background.
-    - ``ids`` (H, W) int64: -1 background, 0 ground, k the k-th cube (from 1).
+    - ``ids`` (H, W) int32: -1 background, 0 ground, k the k-th cube (from 1).
     - ``depth`` (H, W) float64: viewer z_v of the surface under the pixel, inf on background.
     - ``shadow`` (H, W) bool: ground pixels inside a cube's shadow.
     - ``scale``: pixels per projection-plane unit used (fitted when the scene gave none).

@@ -43,11 +43,11 @@ class Polygons:
     r1: np.ndarray          # (n,) one past the last row
     plane: np.ndarray       # (n, 3) 1/z_v = A u + B v + C (normalised units)
     poly_id: np.ndarray     # (n,) value for Frame.ids: 0 ground, k cube
-    vI: np.ndarray          # (nv, 3) diffuse value at each vertex (normalised units)
-    vIz: np.ndarray         # (nv, 3) the same divided by z_v, times pscale (perspective)
+    vI: np.ndarray          # (nv,) diffuse factor cos(phi)/|r|^2 at each vertex (normalised)
+    vIz: np.ndarray         # (nv,) the same divided by z_v, times pscale (perspective)
     pscale: np.ndarray      # (n,) z_v of the polygon's nearest vertex: keeps vIz in range
     viz: np.ndarray         # (nv,) 1/z_v at each vertex
-    value: np.ndarray       # (n, 3) diffuse value at the face's centre (flat shading)
+    value: np.ndarray       # (n,) diffuse factor at the face's centre (flat shading)
     normal: np.ndarray      # (n, 3) outward world normal
     refl: np.ndarray        # (n, 3) reflectivity K
     anchor: np.ndarray      # (n, 3) a world point of the face's plane (its first corner)
@@ -229,7 +229,7 @@ class _PolygonBuilder:
     def add(self, pw: np.ndarray, normal, refl, poly_id: int, vI: np.ndarray | None = None,
             value=None) -> None:
         """Add the world polygon pw (n, 3) (already known to face the camera), with optional
-        diffuse values at its vertices (vI) or one for the whole face (value)."""
+        diffuse factors at its vertices (vI) or one for the whole face (value)."""
         self.add_batch(pw[None], np.asarray(normal, float)[None], np.asarray(refl, float)[None],
                        np.array([poly_id]), None if vI is None else vI[None],
                        None if value is None else np.asarray(value, float)[None])
@@ -237,19 +237,19 @@ class _PolygonBuilder:
     def add_batch(self, pw: np.ndarray, normal: np.ndarray, refl: np.ndarray, ids: np.ndarray,
                   vI: np.ndarray | None = None, value: np.ndarray | None = None) -> None:
         """Add m polygons of k vertices each: pw (m, k, 3), normal and refl (m, 3), ids (m,),
-        vI (m, k, 3) or None, value (m, 3) or None.  Polygons crossing the near plane are
+        vI (m, k) or None, value (m,) or None.  Polygons crossing the near plane are
         clipped one by one; the rest are projected together."""
         m, k = pw.shape[:2]
         if m == 0:
             return
-        vI = np.zeros((m, k, 3)) if vI is None else vI
-        value = np.zeros((m, 3)) if value is None else value
+        vI = np.zeros((m, k)) if vI is None else vI
+        value = np.zeros(m) if value is None else value
         pv = self.cam.viewer(pw)
         zmin = pv[:, :, 2].min(axis=1)
         for i in np.flatnonzero(zmin < self.near):
-            cpv, cvI = pl.clip_polygon_near(pv[i], vI[i], self.near)
+            cpv, cvI = pl.clip_polygon_near(pv[i], vI[i][:, None], self.near)
             if len(cpv) >= 3:
-                self._keep(cpv[None], cvI[None], pw[i:i + 1, 0], normal[i:i + 1], refl[i:i + 1],
+                self._keep(cpv[None], cvI[None, :, 0], pw[i:i + 1, 0], normal[i:i + 1], refl[i:i + 1],
                            ids[i:i + 1], value[i:i + 1])
         ok = zmin >= self.near
         if ok.any():
@@ -267,7 +267,7 @@ class _PolygonBuilder:
         uv, vI = uv[on], vI[on]
         viz = 1.0 / pv[on][:, :, 2]
         # per vertex: I (screen-linear, bilinear), I/z and 1/z (screen-linear, perspective)
-        attrs = np.concatenate([vI, vI * viz[:, :, None], viz[:, :, None]], axis=2)
+        attrs = np.stack([vI, vI * viz, viz], axis=2)
         rest = [normal[on], refl[on], anchor[on], ids[on], value[on]]
         g = GUARD_BAND * max(W, H)
         box = (-g, -g, W + g, H + g)
@@ -282,9 +282,9 @@ class _PolygonBuilder:
 
     def _block(self, uv, attrs, normal, refl, anchor, ids, value) -> None:
         m, k = uv.shape[:2]
-        flat = attrs.reshape(m * k, 7)
+        flat = attrs.reshape(m * k, 3)
         self.blocks.append((uv.reshape(m * k, 2), np.full(m, k, dtype=np.int64),
-                            flat[:, 0:3], flat[:, 3:6], flat[:, 6],
+                            flat[:, 0], flat[:, 1], flat[:, 2],
                             uv[:, :, 1].min(axis=1), uv[:, :, 1].max(axis=1),
                             normal, refl, anchor, ids, value))
 
@@ -295,15 +295,15 @@ class _PolygonBuilder:
         cat = (lambda i, shape: np.concatenate([b[i] for b in self.blocks])  # noqa: E731
                if self.blocks else np.empty(shape))
         uv, counts = cat(0, (0, 2)), cat(1, (0,)).astype(np.int64)
-        vI, vIz, viz = cat(2, (0, 3)), cat(3, (0, 3)), cat(4, (0,))
+        vI, vIz, viz = cat(2, (0,)), cat(3, (0,)), cat(4, (0,))
         ylo, yhi = cat(5, (0,)), cat(6, (0,))
         normal, refl, anchor = cat(7, (0, 3)), cat(8, (0, 3)), cat(9, (0, 3))
-        ids, value = cat(10, (0,)).astype(np.int64), cat(11, (0, 3))
+        ids, value = cat(10, (0,)).astype(np.int64), cat(11, (0,))
         n = len(counts)
         start = np.zeros(n + 1, dtype=np.int64)
         np.cumsum(counts, out=start[1:])
         pscale = 1.0 / np.maximum.reduceat(viz, start[:-1]) if n else np.empty(0)
-        vIz = vIz * np.repeat(pscale, counts)[:, None]
+        vIz = vIz * np.repeat(pscale, counts)
         H = self.cam.H
         r0 = np.clip(np.ceil(ylo - 0.5), 0, H).astype(np.int64)
         r1 = np.clip(np.ceil(yhi - 0.5), 0, H).astype(np.int64)
@@ -359,10 +359,10 @@ def _faces(scene: Scene, cam: Camera, near: float, unit: float, shading: str) ->
         m, k = pw.shape[:2]
         vI = value = None
         if corners:
-            vI = np.minimum(pl.diffuse(pw.reshape(m * k, 3), np.repeat(n, k, axis=0),
-                                       np.repeat(K, k, axis=0), Ps), I_LIMIT).reshape(m, k, 3)
+            vI = np.minimum(pl.diffuse(pw.reshape(m * k, 3), np.repeat(n, k, axis=0), 1.0, Ps)[:, 0],
+                            I_LIMIT).reshape(m, k)
         if centre:
-            value = np.minimum(pl.diffuse(pw.mean(axis=1), n, K, Ps), I_LIMIT)
+            value = np.minimum(pl.diffuse(pw.mean(axis=1), n, 1.0, Ps)[:, 0], I_LIMIT)
         b.add_batch(pw, n, K, ids, vI, value)
 
     if scene.cubes:

@@ -42,7 +42,7 @@ class _Surfaces:
 
     ids: np.ndarray
     inv_z: np.ndarray
-    intensity: np.ndarray
+    shade: np.ndarray
     shadow: np.ndarray
 
 
@@ -135,17 +135,27 @@ def render(scene: Scene, shading: str = "bilinear", *, precision: str = "float64
     lit = scene.light is not None
     return Frame(rgb=rgb, ids=centre.ids, shadow=centre.shadow, scale=g.scale,
                  intensity_range=i_range, shading=shading, stages=tuple(dict.fromkeys(stages)),
-                 make_arrays=lambda: _float_arrays(centre, lit, g.unit))
+                 make_arrays=lambda: _float_arrays(centre, _reflectivity(scene, ft), lit, g.unit))
 
 
-def _float_arrays(s: _Surfaces, lit: bool, unit: float) -> tuple[np.ndarray, np.ndarray]:
+def _reflectivity(scene: Scene, ft) -> np.ndarray:
+    """K by Frame id (ids + 0: the ground, k: the k-th cube), in precision ft."""
+    K = np.zeros((len(scene.cubes) + 1, 3), dtype=ft)
+    if scene.ground is not None:
+        K[0] = scene.ground.reflectivity
+    for k, cube in enumerate(scene.cubes, start=1):
+        K[k] = cube.reflectivity
+    return K
+
+
+def _float_arrays(s: _Surfaces, K: np.ndarray, lit: bool, unit: float) -> tuple[np.ndarray, np.ndarray]:
     """The Frame's float64 intensity (world units) and depth from a pass's buffers."""
     H, W = s.ids.shape
     if s.inv_z.size == 0:  # nothing but lines (or nothing at all): no surface kernel ran
         return np.full((H, W, 3), np.nan), np.full((H, W), np.inf)
     intensity = np.empty((H, W, 3))
     depth = np.empty((H, W))
-    kernels.finish(s.intensity, s.inv_z, s.ids, lit, 1.0 / unit ** 2, unit, intensity, depth)
+    kernels.finish(s.shade, s.inv_z, s.ids, K, lit, 1.0 / unit ** 2, unit, intensity, depth)
     return intensity, depth
 
 
@@ -153,17 +163,19 @@ def _cast(ft, *arrays):
     return tuple(np.ascontiguousarray(a, dtype=ft) for a in arrays)
 
 
+def _no_surfaces(H: int, W: int, ft) -> _Surfaces:
+    """The buffers of a pass that rasterizes nothing: background everywhere."""
+    return _Surfaces(ids=np.full((H, W), -1, dtype=np.int32), inv_z=np.zeros((0, 0), dtype=ft),
+                     shade=np.empty((0, 0), dtype=ft), shadow=np.zeros((H, W), dtype=np.bool_))
+
+
 def _rasterize(scene: Scene, g: geometry.FrameGeometry, shading: str, shadows: str, ft,
                stages: list[str]) -> _Surfaces:
     """Visibility and diffuse shading of every surface, then the shadows."""
     H, W = g.height, g.width
     f = g.faces
-    s = _Surfaces(ids=np.full((H, W), -1, dtype=np.int64),
-                  inv_z=np.zeros((H, W) if len(f) else (0, 0), dtype=ft),
-                  intensity=np.empty((H, W, 3) if len(f) else (0, 0, 3), dtype=ft),
-                  shadow=np.zeros((H, W), dtype=np.bool_))
     if not len(f):
-        return s
+        return _no_surfaces(H, W, ft)
     if ft is np.float32:
         # a face nearly edge-on to the eye (its plane within float32's reach of the camera)
         # has depth-plane coefficients beyond float32's range; its image is a sliver that
@@ -172,7 +184,10 @@ def _rasterize(scene: Scene, g: geometry.FrameGeometry, shading: str, shadows: s
         if not fits.all():
             f = f.subset(fits)
             if not len(f):
-                return s
+                return _no_surfaces(H, W, ft)
+    # the raster kernel clears ids and inv_z row by row (see rasterjit.kernels.raster)
+    s = _Surfaces(ids=np.empty((H, W), dtype=np.int32), inv_z=np.empty((H, W), dtype=ft),
+                  shade=np.empty((H, W), dtype=ft), shadow=np.zeros((H, W), dtype=np.bool_))
     vx, vy, plane = _cast(ft, f.vx, f.vy, f.plane)
     common = (vx, vy, f.start, f.r0, f.r1, plane, f.poly_id)
     if scene.light is None:
@@ -180,27 +195,27 @@ def _rasterize(scene: Scene, g: geometry.FrameGeometry, shading: str, shadows: s
         stages.append("raster_ids")
         return s
     if shading == "flat":
-        kernels.raster_flat(s.ids, s.inv_z, s.intensity, *common, *_cast(ft, f.value), ft)
+        kernels.raster_flat(s.ids, s.inv_z, s.shade, *common, *_cast(ft, f.value), ft)
     elif shading in ("bilinear", "perspective"):
         persp = shading == "perspective"
         vI = f.vIz if persp else f.vI
-        kernels.raster_gouraud(s.ids, s.inv_z, s.intensity, vx, vy, *_cast(ft, vI), f.start, f.r0,
+        kernels.raster_gouraud(s.ids, s.inv_z, s.shade, vx, vy, *_cast(ft, vI), f.start, f.r0,
                                f.r1, plane, f.poly_id, persp, *_cast(ft, f.pscale), ft)
     else:
         n_dot_r = np.sum(f.normal * (g.light - f.anchor), axis=1)
-        kernels.raster_exact(s.ids, s.inv_z, s.intensity, *common,
-                             *_cast(ft, n_dot_r, f.refl, g.eye, g.light, g.ray0, g.ray_u, g.ray_v), ft)
+        kernels.raster_exact(s.ids, s.inv_z, s.shade, *common,
+                             *_cast(ft, n_dot_r, g.eye, g.light, g.ray0, g.ray_u, g.ray_v), ft)
     stages.append({"flat": "raster_flat", "exact": "raster_exact"}.get(shading, "raster_gouraud"))
     if shadows == "exact":
         if len(scene.cubes):
             eps = ft(1e-9 if ft is np.float64 else 1e-4)
-            kernels.shadow_rays(s.ids, s.inv_z, s.intensity, s.shadow,
+            kernels.shadow_rays(s.ids, s.inv_z, s.shade, s.shadow, _reflectivity(scene, ft),
                                 *_cast(ft, g.eye, g.light, g.ray0, g.ray_u, g.ray_v, g.box_lo, g.box_hi),
                                 eps, ft)
             stages.append("shadow_rays")
     elif g.shadows is not None and len(g.shadows) and (f.poly_id == 0).any():
         sh = g.shadows
-        kernels.fill_shadow(s.ids, s.intensity, s.shadow, *_cast(ft, sh.vx, sh.vy), sh.start, sh.r0,
+        kernels.fill_shadow(s.ids, s.shade, s.shadow, *_cast(ft, sh.vx, sh.vy), sh.start, sh.r0,
                             sh.r1, ft)
         stages.append("fill_shadow")
     return s
@@ -220,9 +235,10 @@ def _post(scene: Scene, g: geometry.FrameGeometry, s: _Surfaces, rgb: np.ndarray
         idx[f.poly_id] = np.arange(len(f.poly_id))
         rgb[surface] = colors[idx[s.ids[surface]]]
         return (math.nan, math.nan)
-    lo, hi = kernels.intensity_range(s.intensity, s.ids)
+    K = _reflectivity(scene, ft)
+    lo, hi = kernels.intensity_range(s.shade, s.ids, K)
     if not lo <= hi:  # surfaces were set up but none covers a sample
         return (math.nan, math.nan)
-    kernels.to_levels(s.intensity, s.ids, lo, hi, float(scene.screen.floor), rgb, ft)
+    kernels.to_levels(s.shade, s.ids, K, lo, hi, float(scene.screen.floor), rgb, ft)
     stages.append("post")
     return (float(lo) / g.unit ** 2, float(hi) / g.unit ** 2)

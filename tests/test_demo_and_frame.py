@@ -100,11 +100,12 @@ def test_rgb565_packs_5_6_5_bits():
 
 
 def test_uniform_frame_does_not_divide_by_zero():
-    ids = np.zeros((4, 5), dtype=np.int64)
+    ids = np.zeros((4, 5), dtype=np.int32)
     rgb = np.zeros((4, 5, 3), dtype=np.uint8)
-    to_levels(np.full((4, 5, 3), 3e-5), ids, 3e-5, 3e-5, 20.0, rgb, np.float64)
+    K = np.ones((1, 3))
+    to_levels(np.full((4, 5), 3e-5), ids, K, 3e-5, 3e-5, 20.0, rgb, np.float64)
     assert (rgb == 255).all()
-    to_levels(np.zeros((4, 5, 3), np.float32), ids, 0.0, 0.0, 20.0, rgb, np.float32)
+    to_levels(np.zeros((4, 5), np.float32), ids, K.astype(np.float32), 0.0, 0.0, 20.0, rgb, np.float32)
     assert (rgb == 20).all()
 
 

@@ -10,9 +10,10 @@ from ._config import CACHE, PARALLEL, STRIPES
 
 
 @njit(parallel=PARALLEL, cache=CACHE)
-def intensity_range(intensity, ids):
-    """(I_min, I_max) over every channel of every surface pixel (ids >= 0); (inf, -inf)
-    when the frame has no surface pixel."""
+def intensity_range(shade, ids, K):
+    """(I_min, I_max) of I_c = K[id, c] shade over every channel of every surface pixel
+    (ids >= 0), the products in shade's precision; (inf, -inf) when the frame has no
+    surface pixel."""
     H, W = ids.shape
     lo = np.full(H, np.inf)
     hi = np.full(H, -np.inf)
@@ -21,9 +22,11 @@ def intensity_range(intensity, ids):
             a = np.inf
             b = -np.inf
             for col in range(W):
-                if ids[row, col] >= 0:
+                pid = ids[row, col]
+                if pid >= 0:
+                    g = shade[row, col]
                     for c in range(3):
-                        v = intensity[row, col, c]
+                        v = K[pid, c] * g
                         if v < a:
                             a = v
                         if v > b:
@@ -34,10 +37,10 @@ def intensity_range(intensity, ids):
 
 
 @njit(parallel=PARALLEL, cache=CACHE)
-def to_levels(intensity, ids, i_min, i_max, floor, rgb, ft):
-    """L = floor + (255 - floor)(I - I_min)/(I_max - I_min), rounded, on surface pixels, in
-    precision ft.  A uniform frame (I_max = I_min) is at 255 when lit and at the floor when
-    dark."""
+def to_levels(shade, ids, K, i_min, i_max, floor, rgb, ft):
+    """L = floor + (255 - floor)(I - I_min)/(I_max - I_min), rounded, with I_c = K[id, c] shade,
+    on surface pixels, in precision ft.  A uniform frame (I_max = I_min) is at 255 when lit
+    and at the floor when dark."""
     H, W = ids.shape
     zero = ft(0.0)
     lo = ft(i_min)
@@ -48,11 +51,13 @@ def to_levels(intensity, ids, i_min, i_max, floor, rgb, ft):
     for t in prange(STRIPES):
         for row in range(t, H, STRIPES):
             for col in range(W):
-                if ids[row, col] < 0:
+                pid = ids[row, col]
+                if pid < 0:
                     continue
+                g = shade[row, col]
                 for c in range(3):
                     if span > zero:
-                        L = fl + gain * (intensity[row, col, c] - lo)
+                        L = fl + gain * (K[pid, c] * g - lo)
                     else:
                         L = flat
                     L = math.floor(L + 0.5)
@@ -80,10 +85,10 @@ def resolve(samples, n, rgb):
 
 
 @njit(parallel=PARALLEL, cache=CACHE)
-def finish(intensity, inv_z, ids, lit, inv_unit2, unit, out_intensity, out_depth):
+def finish(shade, inv_z, ids, K, lit, inv_unit2, unit, out_intensity, out_depth):
     """The Frame's float64 arrays in world units, in one pass: the raw diffuse value
-    (normalised value / unit^2; 0 on surfaces without a light, NaN on background) and the
-    depth z_v = unit / (1/z_v) (inf on background)."""
+    I_c = K[id, c] shade (in shade's precision) / unit^2 (0 on surfaces without a light, NaN
+    on background) and the depth z_v = unit / (1/z_v) (inf on background)."""
     H, W = ids.shape
     for t in prange(STRIPES):
         for row in range(t, H, STRIPES):
@@ -94,6 +99,7 @@ def finish(intensity, inv_z, ids, lit, inv_unit2, unit, out_intensity, out_depth
                         out_intensity[row, col, c] = np.nan
                 else:
                     out_depth[row, col] = unit / np.float64(inv_z[row, col])
+                    pid = ids[row, col]
                     for c in range(3):
-                        out_intensity[row, col, c] = (np.float64(intensity[row, col, c]) * inv_unit2
+                        out_intensity[row, col, c] = (np.float64(K[pid, c] * shade[row, col]) * inv_unit2
                                                       if lit else 0.0)

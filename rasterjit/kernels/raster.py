@@ -12,8 +12,15 @@ Polygons are convex and given as structure-of-arrays: vertex coordinates ``vx``,
 (screen pixels) concatenated, polygon ``f`` owning vertices ``start[f]:start[f+1]``, and the
 row range ``r0[f]:r1[f]`` it may cover (precomputed by the host and clipped to the screen).
 Depth is 1/z_v, affine on the screen: ``plane[f] = (A, B, C)`` with 1/z = A u + B v + C;
-larger is nearer, the buffer starts at 0 (infinitely far).  Rows are independent, so the
+larger is nearer.  The rasterization kernels (``raster_*``) start every row they own by
+clearing it (id -1, 1/z = 0: infinitely far), so their buffers may come uninitialised and
+are first touched by the thread that uses them.  Rows are independent, so the
 kernels run rows in parallel (prange) without races.
+
+Shading: the kernels store per pixel the diffuse factor ``shade`` = cos(phi)/|r|^2 of seed
+eq. 3 (normalised units), one value a pixel; the colour channels I_c = K_c shade come from
+the reflectivity of the pixel's object (``K[ids]``) when the frame is post-processed, so a
+pixel costs one float instead of three.
 
 Precision: the shading kernels take ``ft`` (``np.float32`` or ``np.float64``), the type all
 their arithmetic is done in; the float arrays they get are of that type.
@@ -73,6 +80,14 @@ def col_range(xl, xr, width):
     return c0, c1
 
 
+@njit(cache=CACHE, inline="always")
+def _clear_row(ids, inv_z, row):
+    """Start a row of the depth test: no polygon (-1), infinitely far (1/z = 0)."""
+    for col in range(ids.shape[1]):
+        ids[row, col] = -1
+        inv_z[row, col] = 0.0
+
+
 @njit(parallel=PARALLEL, cache=CACHE)
 def raster_ids(ids, inv_z, vx, vy, start, r0, r1, plane, poly_id, ft):
     """Visibility only: nearest polygon id and 1/z per pixel (scenes without a light)."""
@@ -81,6 +96,7 @@ def raster_ids(ids, inv_z, vx, vy, start, r0, r1, plane, poly_id, ft):
     half = ft(0.5)
     for t in prange(STRIPES):
         for row in range(t, H, STRIPES):
+            _clear_row(ids, inv_z, row)
             yc = ft(row) + half
             for f in range(n):
                 if row < r0[f] or row >= r1[f]:
@@ -100,13 +116,14 @@ def raster_ids(ids, inv_z, vx, vy, start, r0, r1, plane, poly_id, ft):
 
 
 @njit(parallel=PARALLEL, cache=CACHE)
-def raster_flat(ids, inv_z, intensity, vx, vy, start, r0, r1, plane, poly_id, value, ft):
-    """Flat shading: one diffuse value per polygon (value[f], computed at the face's centre)."""
+def raster_flat(ids, inv_z, shade, vx, vy, start, r0, r1, plane, poly_id, value, ft):
+    """Flat shading: one diffuse factor per polygon (value[f], computed at the face's centre)."""
     H, W = ids.shape
     n = len(poly_id)
     half = ft(0.5)
     for t in prange(STRIPES):
         for row in range(t, H, STRIPES):
+            _clear_row(ids, inv_z, row)
             yc = ft(row) + half
             for f in range(n):
                 if row < r0[f] or row >= r1[f]:
@@ -118,24 +135,23 @@ def raster_flat(ids, inv_z, intensity, vx, vy, start, r0, r1, plane, poly_id, va
                 A = plane[f, 0]
                 B = plane[f, 1] * yc + plane[f, 2]
                 pid = poly_id[f]
-                v0, v1, v2 = value[f, 0], value[f, 1], value[f, 2]
+                v = value[f]
                 for col in range(c0, c1):
                     iz = A * (ft(col) + half) + B
                     if iz > inv_z[row, col]:
                         inv_z[row, col] = iz
                         ids[row, col] = pid
-                        intensity[row, col, 0] = v0
-                        intensity[row, col, 1] = v1
-                        intensity[row, col, 2] = v2
+                        shade[row, col] = v
 
 
 @njit(parallel=PARALLEL, cache=CACHE)
-def raster_gouraud(ids, inv_z, intensity, vx, vy, vI, start, r0, r1, plane, poly_id,
+def raster_gouraud(ids, inv_z, shade, vx, vy, vI, start, r0, r1, plane, poly_id,
                    perspective, pscale, ft):
-    """Seed "Phase I" bilinear shading: the diffuse values vI (per vertex, 3 channels) are
-    interpolated along the edges to the row, then along the span (vertex -> edges -> spans).
+    """Seed "Phase I" bilinear shading: the diffuse factors vI (per vertex) are interpolated
+    along the edges to the row, then along the span (vertex -> edges -> spans); K_c is the
+    same on the whole face, so this is the seed's interpolation of I_c = K_c shade.
 
-    perspective: vI holds I/z_v at the vertices instead (times pscale[f], the polygon's nearest
+    perspective: vI holds shade/z_v at the vertices instead (times pscale[f], the polygon's nearest
     z_v, so it stays in float32's range), and the interpolated value is divided by the pixel's
     1/z_v (times pscale[f]): the corner values interpolated perspective-correctly (linearly on
     the surface, not on the screen)."""
@@ -145,6 +161,7 @@ def raster_gouraud(ids, inv_z, intensity, vx, vy, vI, start, r0, r1, plane, poly
     one = ft(1.0)
     for t in prange(STRIPES):
         for row in range(t, H, STRIPES):
+            _clear_row(ids, inv_z, row)
             yc = ft(row) + half
             for f in range(n):
                 if row < r0[f] or row >= r1[f]:
@@ -155,12 +172,8 @@ def raster_gouraud(ids, inv_z, intensity, vx, vy, vI, start, r0, r1, plane, poly
                 c0, c1 = col_range(xl, xr, W)
                 if c0 >= c1:
                     continue
-                l0 = vI[al, 0] + tl * (vI[bl, 0] - vI[al, 0])
-                l1 = vI[al, 1] + tl * (vI[bl, 1] - vI[al, 1])
-                l2 = vI[al, 2] + tl * (vI[bl, 2] - vI[al, 2])
-                d0 = vI[ar, 0] + tr * (vI[br, 0] - vI[ar, 0]) - l0
-                d1 = vI[ar, 1] + tr * (vI[br, 1] - vI[ar, 1]) - l1
-                d2 = vI[ar, 2] + tr * (vI[br, 2] - vI[ar, 2]) - l2
+                l0 = vI[al] + tl * (vI[bl] - vI[al])
+                d0 = vI[ar] + tr * (vI[br] - vI[ar]) - l0
                 inv_w = one / (xr - xl)
                 A = plane[f, 0]
                 B = plane[f, 1] * yc + plane[f, 2]
@@ -174,16 +187,14 @@ def raster_gouraud(ids, inv_z, intensity, vx, vy, vI, start, r0, r1, plane, poly
                         t = (xc - xl) * inv_w
                         t = min(max(t, ft(0.0)), one)
                         s = one / (iz * pscale[f]) if perspective else one
-                        intensity[row, col, 0] = (l0 + t * d0) * s
-                        intensity[row, col, 1] = (l1 + t * d1) * s
-                        intensity[row, col, 2] = (l2 + t * d2) * s
+                        shade[row, col] = (l0 + t * d0) * s
 
 
 @njit(parallel=PARALLEL, cache=CACHE)
-def raster_exact(ids, inv_z, intensity, vx, vy, start, r0, r1, plane, poly_id,
-                 n_dot_r, refl, eye, light, ray0, ray_u, ray_v, ft):
+def raster_exact(ids, inv_z, shade, vx, vy, start, r0, r1, plane, poly_id,
+                 n_dot_r, eye, light, ray0, ray_u, ray_v, ft):
     """Exact diffuse shading: at the surface point under every pixel centre,
-    I_c = K_c cos(phi) / |r|^2 with r = P_s - P (seed eq. 3), 0 where the face turns away.
+    shade = cos(phi) / |r|^2 with r = P_s - P (seed eq. 3 without K), 0 where the face turns away.
     The surface point is P = E + z_v (ray0 + ray_u u + ray_v v): the pixel's ray in world
     coordinates scaled by the depth from the polygon's plane.  n . r is the same at every
     point of a plane, so it comes per polygon (n_dot_r[f] = n . (P_s - P_0), unit n): a face
@@ -196,6 +207,7 @@ def raster_exact(ids, inv_z, intensity, vx, vy, start, r0, r1, plane, poly_id,
     limit = ft(I_LIMIT)
     for t in prange(STRIPES):
         for row in range(t, H, STRIPES):
+            _clear_row(ids, inv_z, row)
             yc = ft(row) + half
             for f in range(n):
                 if row < r0[f] or row >= r1[f]:
@@ -207,7 +219,6 @@ def raster_exact(ids, inv_z, intensity, vx, vy, start, r0, r1, plane, poly_id,
                 A = plane[f, 0]
                 B = plane[f, 1] * yc + plane[f, 2]
                 nr = n_dot_r[f]
-                k0, k1, k2 = refl[f, 0], refl[f, 1], refl[f, 2]
                 rx0 = ray0[0] + ray_v[0] * yc
                 ry0 = ray0[1] + ray_v[1] * yc
                 rz0 = ray0[2] + ray_v[2] * yc
@@ -228,15 +239,13 @@ def raster_exact(ids, inv_z, intensity, vx, vy, start, r0, r1, plane, poly_id,
                             g = nr / (math.sqrt(d2) * d2)
                             if not g < limit:
                                 g = limit
-                        intensity[row, col, 0] = k0 * g
-                        intensity[row, col, 1] = k1 * g
-                        intensity[row, col, 2] = k2 * g
+                        shade[row, col] = g
 
 
 @njit(parallel=PARALLEL, cache=CACHE)
-def fill_shadow(ids, intensity, shadow, vx, vy, start, r0, r1, ft):
+def fill_shadow(ids, shade, shadow, vx, vy, start, r0, r1, ft):
     """Shadow polygons on the ground: visible ground pixels (id 0) inside a polygon receive
-    no direct light (intensity 0) and are marked in the shadow mask."""
+    no direct light (shade 0) and are marked in the shadow mask."""
     H, W = ids.shape
     n = len(r0)
     half = ft(0.5)
@@ -254,9 +263,7 @@ def fill_shadow(ids, intensity, shadow, vx, vy, start, r0, r1, ft):
                 for col in range(c0, c1):
                     if ids[row, col] == 0:
                         shadow[row, col] = True
-                        intensity[row, col, 0] = zero
-                        intensity[row, col, 1] = zero
-                        intensity[row, col, 2] = zero
+                        shade[row, col] = zero
 
 
 @njit(cache=CACHE, inline="always")
@@ -285,8 +292,9 @@ def _segment_hits_box(px, py, pz, dx, dy, dz, lo, hi, k, t_min, t_max):
 
 
 @njit(parallel=PARALLEL, cache=CACHE)
-def shadow_rays(ids, inv_z, intensity, shadow, eye, light, ray0, ray_u, ray_v, lo, hi, eps, ft):
-    """Exact shadows: a shadow ray from the surface point under every lit pixel to the light;
+def shadow_rays(ids, inv_z, shade, shadow, K, eye, light, ray0, ray_u, ray_v, lo, hi, eps, ft):
+    """Exact shadows: a shadow ray from the surface point under every lit pixel (K_c shade > 0
+    in some channel, ``K`` the reflectivity by id) to the light;
     a pixel whose ray passes through any cube's interior (other than its own, which is convex)
     gets no direct light.  Cubes shadow the ground and each other."""
     H, W = ids.shape
@@ -302,8 +310,8 @@ def shadow_rays(ids, inv_z, intensity, shadow, eye, light, ray0, ray_u, ray_v, l
                 pid = ids[row, col]
                 if pid < 0:
                     continue
-                if not (intensity[row, col, 0] > zero or intensity[row, col, 1] > zero
-                        or intensity[row, col, 2] > zero):
+                g = shade[row, col]
+                if not (K[pid, 0] * g > zero or K[pid, 1] * g > zero or K[pid, 2] * g > zero):
                     continue
                 xc = ft(col) + half
                 z = one / inv_z[row, col]
@@ -316,9 +324,7 @@ def shadow_rays(ids, inv_z, intensity, shadow, eye, light, ray0, ray_u, ray_v, l
                         continue
                     if _segment_hits_box(px, py, pz, dx, dy, dz, lo, hi, k, eps, t_max):
                         shadow[row, col] = True
-                        intensity[row, col, 0] = zero
-                        intensity[row, col, 1] = zero
-                        intensity[row, col, 2] = zero
+                        shade[row, col] = zero
                         break
 
 
