@@ -144,7 +144,8 @@ def measure(contenders: Sequence[Contender], repeats: int, warmup: int = 2,
             min_sample: float = 0.002, budget: float = 30.0, gap: float = 0.005) -> None:
     """Time the runnable contenders alternately (round-robin, rotating start).
 
-    ``warmup`` untimed calls each first; ``repeats`` samples each, reduced (to >= 3) when one
+    ``warmup`` untimed calls each first (the fastest sets how many calls make a sample of at
+    least ``min_sample`` seconds); ``repeats`` samples each, reduced (to >= 3) when one
     round would make the case exceed ``budget`` seconds.  Between two samples the runner
     sleeps ``gap`` seconds (untimed), so that threads still spinning after one contender
     (OpenMP workers spin-wait a while after a parallel region) do not steal a core from
@@ -152,14 +153,18 @@ def measure(contenders: Sequence[Contender], repeats: int, warmup: int = 2,
     live = [c for c in contenders if c.fn is not None]
     per_call: dict[str, float] = {}
     for c in live:
-        t = None
+        ts: list[float] = []
         for _ in range(max(1, warmup)):
             t = _call_safely(c, 1)
             if t is None:
                 break
-        if t is not None:
-            per_call[c.name] = t
-            c.number = max(1, min(10_000, math.ceil(min_sample / max(t, 1e-9))))
+            ts.append(t)
+        if c.fn is not None and ts:
+            # calls per sample from the fastest warm-up call (as timeit's autorange does): a
+            # slow first call (a thread pool waking) must not leave one contender timed one
+            # cold call at a time while the others are timed in batches
+            per_call[c.name] = min(ts)
+            c.number = max(1, min(10_000, math.ceil(min_sample / max(min(ts), 1e-9))))
     live = [c for c in live if c.fn is not None]
     if not live:
         return
@@ -967,7 +972,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 wait_quiet(quiet_deadline)
             case = build()
             snap = _cpu_snapshot()
-            measure(case.contenders, repeats, warmup=2, budget=budget)
+            measure(case.contenders, repeats, warmup=3, budget=budget)
             case.close()
             load = other_load(snap)
             case.meta["other_cpu"] = load

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from . import geometry, kernels
+from . import buffers, geometry, kernels
 from .frame import Frame
 from .scene import Scene, SceneError
 
@@ -115,7 +115,7 @@ def render(scene: Scene, shading: str = "bilinear", *, precision: str = "float64
             raise SceneError("precision='float32' cannot resolve a field of view this close to 180 "
                              "degrees (the pixel rays leave float32's range); use precision='float64'")
         centre = _rasterize(scene, g, shading, shadows, ft, stages)
-        rgb = np.zeros((H, W, 3), dtype=np.uint8)
+        rgb = buffers.full((H, W, 3), 0, np.uint8)
         if samples == 1 or not len(g.faces):  # nothing to anti-alias without surfaces
             i_range = _post(scene, g, centre, rgb, ft, stages)
         else:
@@ -123,7 +123,7 @@ def render(scene: Scene, shading: str = "bilinear", *, precision: str = "float64
             gs = geometry.build(scene, shading, size=(n * W, n * H), scale=n * g.scale,
                                 with_lines=False)
             fine = _rasterize(scene, gs, shading, shadows, ft, stages)
-            fine_rgb = np.zeros((n * H, n * W, 3), dtype=np.uint8)
+            fine_rgb = buffers.full((n * H, n * W, 3), 0, np.uint8)
             i_range = _post(scene, gs, fine, fine_rgb, ft, stages)
             kernels.resolve(fine_rgb, n, rgb)
             stages.append("resolve")
@@ -153,8 +153,8 @@ def _float_arrays(s: _Surfaces, K: np.ndarray, lit: bool, unit: float) -> tuple[
     H, W = s.ids.shape
     if s.inv_z.size == 0:  # nothing but lines (or nothing at all): no surface kernel ran
         return np.full((H, W, 3), np.nan), np.full((H, W), np.inf)
-    intensity = np.empty((H, W, 3))
-    depth = np.empty((H, W))
+    intensity = buffers.empty((H, W, 3), np.float64)
+    depth = buffers.empty((H, W), np.float64)
     kernels.finish(s.shade, s.inv_z, s.ids, K, lit, 1.0 / unit ** 2, unit, intensity, depth)
     return intensity, depth
 
@@ -165,8 +165,8 @@ def _cast(ft, *arrays):
 
 def _no_surfaces(H: int, W: int, ft) -> _Surfaces:
     """The buffers of a pass that rasterizes nothing: background everywhere."""
-    return _Surfaces(ids=np.full((H, W), -1, dtype=np.int32), inv_z=np.zeros((0, 0), dtype=ft),
-                     shade=np.empty((0, 0), dtype=ft), shadow=np.zeros((H, W), dtype=np.bool_))
+    return _Surfaces(ids=buffers.full((H, W), -1, np.int32), inv_z=np.zeros((0, 0), dtype=ft),
+                     shade=np.empty((0, 0), dtype=ft), shadow=buffers.full((H, W), False, np.bool_))
 
 
 def _rasterize(scene: Scene, g: geometry.FrameGeometry, shading: str, shadows: str, ft,
@@ -186,8 +186,8 @@ def _rasterize(scene: Scene, g: geometry.FrameGeometry, shading: str, shadows: s
             if not len(f):
                 return _no_surfaces(H, W, ft)
     # the raster kernel clears ids and inv_z row by row (see rasterjit.kernels.raster)
-    s = _Surfaces(ids=np.empty((H, W), dtype=np.int32), inv_z=np.empty((H, W), dtype=ft),
-                  shade=np.empty((H, W), dtype=ft), shadow=np.zeros((H, W), dtype=np.bool_))
+    s = _Surfaces(ids=buffers.empty((H, W), np.int32), inv_z=buffers.empty((H, W), ft),
+                  shade=buffers.empty((H, W), ft), shadow=buffers.full((H, W), False, np.bool_))
     vx, vy, plane = _cast(ft, f.vx, f.vy, f.plane)
     common = (vx, vy, f.start, f.r0, f.r1, plane, f.poly_id)
     if scene.light is None:

@@ -1,0 +1,58 @@
+"""Frame buffers are reused between renders, but never while anything still uses them."""
+import gc
+
+import numpy as np
+
+import rasterjit
+from rasterjit import buffers
+
+
+def _address(a: np.ndarray) -> int:
+    return a.__array_interface__["data"][0]
+
+
+def _big_scene():
+    return rasterjit.demo_scene().with_size(640, 480)
+
+
+def test_a_kept_frame_is_never_overwritten_by_later_renders():
+    scene = _big_scene()
+    first = rasterjit.render(scene, "exact")
+    rgb, ids, shadow = first.rgb.copy(), first.ids.copy(), first.shadow.copy()
+    intensity, depth = first.intensity.copy(), first.depth.copy()
+    view = first.ids[100:200]                      # a view alone keeps its array
+    ids_only = rasterjit.render(scene, "exact").ids
+    for shading in ("flat", "bilinear", "exact"):
+        for _ in range(3):
+            other = rasterjit.render(scene.with_size(640, 480), shading)
+            other.intensity   # the lazy arrays too
+            del other
+            gc.collect()
+    assert np.array_equal(first.rgb, rgb) and np.array_equal(first.ids, ids)
+    assert np.array_equal(first.shadow, shadow)
+    np.testing.assert_array_equal(first.intensity, intensity)
+    np.testing.assert_array_equal(first.depth, depth)
+    assert np.array_equal(view, ids[100:200]) and np.array_equal(ids_only, ids)
+
+
+def test_a_dropped_frame_gives_its_buffers_to_the_next_render():
+    buffers.clear()
+    scene = _big_scene()
+    frame = rasterjit.render(scene, "exact")
+    before = {_address(frame.rgb), _address(frame.ids)}
+    del frame
+    gc.collect()
+    again = rasterjit.render(scene, "exact")
+    assert {_address(again.rgb), _address(again.ids)} == before
+    assert np.array_equal(again.rgb, rasterjit.render(scene, "exact").rgb)
+
+
+def test_small_arrays_and_held_arrays_are_not_pooled():
+    small = buffers.empty((10, 10), np.float64)
+    assert buffers.empty((10, 10), np.float64) is not small
+    big = buffers.empty((1024, 1024), np.float64)
+    mv = memoryview(big)
+    addr = _address(big)
+    del big
+    assert _address(buffers.empty((1024, 1024), np.float64)) != addr   # the memoryview holds it
+    del mv
