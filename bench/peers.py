@@ -141,11 +141,13 @@ def _call_safely(c: Contender, n: int) -> float | None:
 
 
 def measure(contenders: Sequence[Contender], repeats: int, warmup: int = 2,
-            min_sample: float = 0.002, budget: float = 30.0, gap: float = 0.005) -> None:
+            min_sample: float = 0.002, budget: float = 30.0, gap: float = 0.005,
+            min_warm: float = 0.1) -> None:
     """Time the runnable contenders alternately (round-robin, rotating start).
 
-    ``warmup`` untimed calls each first (the fastest sets how many calls make a sample of at
-    least ``min_sample`` seconds); ``repeats`` samples each, reduced (to >= 3) when one
+    Untimed warm-up calls each first, at least ``warmup`` of them and for at least ``min_warm``
+    seconds (a thread pool takes a few calls to wake); the fastest sets how many calls make a
+    sample of at least ``min_sample`` seconds; ``repeats`` samples each, reduced (to >= 3) when one
     round would make the case exceed ``budget`` seconds.  Between two samples the runner
     sleeps ``gap`` seconds (untimed), so that threads still spinning after one contender
     (OpenMP workers spin-wait a while after a parallel region) do not steal a core from
@@ -154,7 +156,8 @@ def measure(contenders: Sequence[Contender], repeats: int, warmup: int = 2,
     per_call: dict[str, float] = {}
     for c in live:
         ts: list[float] = []
-        for _ in range(max(1, warmup)):
+        warm_until = time.perf_counter() + min_warm
+        while len(ts) < max(1, warmup) or (time.perf_counter() < warm_until and len(ts) < 200):
             t = _call_safely(c, 1)
             if t is None:
                 break

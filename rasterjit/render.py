@@ -115,7 +115,7 @@ def render(scene: Scene, shading: str = "bilinear", *, precision: str = "float64
             raise SceneError("precision='float32' cannot resolve a field of view this close to 180 "
                              "degrees (the pixel rays leave float32's range); use precision='float64'")
         centre = _rasterize(scene, g, shading, shadows, ft, stages)
-        rgb = buffers.full((H, W, 3), 0, np.uint8)
+        rgb = buffers.empty((H, W, 3), np.uint8)   # _post or resolve writes every pixel
         if samples == 1 or not len(g.faces):  # nothing to anti-alias without surfaces
             i_range = _post(scene, g, centre, rgb, ft, stages)
         else:
@@ -123,7 +123,7 @@ def render(scene: Scene, shading: str = "bilinear", *, precision: str = "float64
             gs = geometry.build(scene, shading, size=(n * W, n * H), scale=n * g.scale,
                                 with_lines=False)
             fine = _rasterize(scene, gs, shading, shadows, ft, stages)
-            fine_rgb = buffers.full((n * H, n * W, 3), 0, np.uint8)
+            fine_rgb = buffers.empty((n * H, n * W, 3), np.uint8)
             i_range = _post(scene, gs, fine, fine_rgb, ft, stages)
             kernels.resolve(fine_rgb, n, rgb)
             stages.append("resolve")
@@ -223,12 +223,14 @@ def _rasterize(scene: Scene, g: geometry.FrameGeometry, shading: str, shadows: s
 
 def _post(scene: Scene, g: geometry.FrameGeometry, s: _Surfaces, rgb: np.ndarray, ft,
           stages: list[str]) -> tuple[float, float]:
-    """The seed's post-processing into rgb (or the unshaded colours without a light);
-    returns the raw (I_min, I_max) it mapped to (floor, 255)."""
+    """The seed's post-processing into every pixel of rgb (background black; the unshaded
+    colours without a light); returns the raw (I_min, I_max) it mapped to (floor, 255)."""
     f = g.faces
     if not len(f):
+        rgb.fill(0)
         return (math.nan, math.nan)
     if scene.light is None:
+        rgb.fill(0)
         surface = s.ids >= 0
         colors = np.round(255.0 * np.vstack([f.refl, [[0, 0, 0]]])).astype(np.uint8)
         idx = np.full(len(scene.cubes) + 1, len(f.poly_id), dtype=np.int64)
@@ -238,6 +240,7 @@ def _post(scene: Scene, g: geometry.FrameGeometry, s: _Surfaces, rgb: np.ndarray
     K = _reflectivity(scene, ft)
     lo, hi = kernels.intensity_range(s.shade, s.ids, K)
     if not lo <= hi:  # surfaces were set up but none covers a sample
+        rgb.fill(0)
         return (math.nan, math.nan)
     kernels.to_levels(s.shade, s.ids, K, lo, hi, float(scene.screen.floor), rgb, ft)
     stages.append("post")

@@ -39,8 +39,8 @@ def intensity_range(shade, ids, K):
 @njit(parallel=PARALLEL, cache=CACHE)
 def to_levels(shade, ids, K, i_min, i_max, floor, rgb, ft):
     """L = floor + (255 - floor)(I - I_min)/(I_max - I_min), rounded, with I_c = K[id, c] shade,
-    on surface pixels, in precision ft.  A uniform frame (I_max = I_min) is at 255 when lit
-    and at the floor when dark."""
+    on surface pixels, in precision ft; background pixels (ids < 0) black.  A uniform frame
+    (I_max = I_min) is at 255 when lit and at the floor when dark."""
     H, W = ids.shape
     zero = ft(0.0)
     lo = ft(i_min)
@@ -53,6 +53,9 @@ def to_levels(shade, ids, K, i_min, i_max, floor, rgb, ft):
             for col in range(W):
                 pid = ids[row, col]
                 if pid < 0:
+                    rgb[row, col, 0] = 0
+                    rgb[row, col, 1] = 0
+                    rgb[row, col, 2] = 0
                     continue
                 g = shade[row, col]
                 for c in range(3):
