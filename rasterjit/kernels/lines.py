@@ -131,6 +131,15 @@ def _band_range(kind, a0, b0, lo, hi, m, r0, r1, reach):
     return max(lo, math.floor(_clamp(ka, lo - 1.0, hi + 1.0))), min(hi, math.ceil(_clamp(kb, lo - 1.0, hi + 1.0)))
 
 
+@njit(cache=CACHE, inline="always")
+def _in_band(kind, seg, i, r0, r1, reach):
+    """Prepared segment i (see :func:`_prepare_all`) for the band of rows r0:r1:
+    (a0, b0, a1, nm, m, k0, k1, x_major) with [k0, k1] from :func:`_band_range`."""
+    a0, b0, a1, nm, lo, hi, m = seg[i, 0], seg[i, 1], seg[i, 2], seg[i, 3], seg[i, 4], seg[i, 5], seg[i, 6]
+    k0, k1 = _band_range(kind[i], a0, b0, lo, hi, m, r0, r1, reach)
+    return a0, b0, a1, nm, m, k0, k1, kind[i] == 1
+
+
 #: Row bands the line kernels deal to threads (each pixel's row decides its band, so every
 #: pixel sees its segments in order, as a serial loop would).
 BANDS = 8
@@ -150,14 +159,11 @@ def draw_lines(rgb, x0, y0, x1, y1, colors):
     kind, seg = _prepare_all(rgb, x0, y0, x1, y1, 0.0)
     nb = _bands(H)
     for t in prange(nb):
-        r0 = t * H // nb
-        r1 = (t + 1) * H // nb
+        r0, r1 = t * H // nb, (t + 1) * H // nb
         for i in range(len(x0)):
             if kind[i] == 0:
                 continue
-            a0, b0, nm, lo, hi, m = seg[i, 0], seg[i, 1], seg[i, 3], seg[i, 4], seg[i, 5], seg[i, 6]
-            k0, k1 = _band_range(kind[i], a0, b0, lo, hi, m, r0, r1, 1.0)
-            x_major = kind[i] == 1
+            a0, b0, a1, nm, m, k0, k1, x_major = _in_band(kind, seg, i, r0, r1, 1.0)
             c0, c1, c2 = colors[i, 0], colors[i, 1], colors[i, 2]
             for k in range(int(k0), int(k1) + 1):
                 b = math.floor(b0 + (k - a0) * m + 0.5)
@@ -179,14 +185,11 @@ def draw_lines_wu(rgb, x0, y0, x1, y1, colors):
     kind, seg = _prepare_all(rgb, x0, y0, x1, y1, 1.0)
     nb = _bands(H)
     for t in prange(nb):
-        r0 = t * H // nb
-        r1 = (t + 1) * H // nb
+        r0, r1 = t * H // nb, (t + 1) * H // nb
         for i in range(len(x0)):
             if kind[i] == 0:
                 continue
-            a0, b0, a1, nm, lo, hi, m = seg[i, 0], seg[i, 1], seg[i, 2], seg[i, 3], seg[i, 4], seg[i, 5], seg[i, 6]
-            k0, k1 = _band_range(kind[i], a0, b0, lo, hi, m, r0, r1, 2.0)
-            x_major = kind[i] == 1
+            a0, b0, a1, nm, m, k0, k1, x_major = _in_band(kind, seg, i, r0, r1, 2.0)
             c0, c1, c2 = colors[i, 0], colors[i, 1], colors[i, 2]
             for k in range(int(k0), int(k1) + 1):
                 span = min(a1, k + 0.5) - max(a0, k - 0.5)
