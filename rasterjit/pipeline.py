@@ -273,9 +273,8 @@ def ground_shadow_polygons(lo: np.ndarray, hi: np.ndarray, Ps, square: np.ndarra
 
     The common case is vectorised: a light strictly above a box casts the convex hull of its
     vertices' shadow points (eq. 5), whose corners are the vertices on the cone's facets,
-    taken in angular order; when that hull lies inside the ground square it is the answer.
-    Every other box (a light level with or below a vertex, a shadow reaching past the ground's
-    edge) takes the general path."""
+    taken in angular order; that hull clipped to the ground square is the answer.  A box with
+    a vertex level with or above the light takes the general path."""
     Ps = np.asarray(Ps, dtype=np.float64)
     zs = Ps[2]
     n = len(lo)
@@ -313,13 +312,15 @@ def ground_shadow_polygons(lo: np.ndarray, hi: np.ndarray, Ps, square: np.ndarra
         xhi, yhi = square.max(axis=0)
         inside = np.all(~member | ((G[..., 0] >= xlo) & (G[..., 0] <= xhi)
                                    & (G[..., 1] >= ylo) & (G[..., 1] <= yhi)), axis=1)
+        square_box = (xlo, ylo, xhi, yhi)
         for i, box in enumerate(fast):
             if cnt[i] < 3:
                 continue
             if inside[i]:
                 out[box] = Gs[i, :cnt[i]]
             else:
-                slow.add(int(box))
+                hull, _ = clip_polygon_rect(Gs[i, :cnt[i]], np.empty((cnt[i], 0)), square_box)
+                out[box] = hull if len(hull) >= 3 else np.empty((0, 2))
     for box in sorted(slow):
         out[box] = ground_shadow_polygon(lo[box], hi[box], Ps, square)
     return out

@@ -221,11 +221,12 @@ def _area(p: np.ndarray) -> float:
     return 0.5 * abs(float(np.dot(x, np.roll(y, 1)) - np.dot(y, np.roll(x, 1))))
 
 
+@pytest.mark.parametrize("half", [500.0, 120.0])   # 120: many shadows cross the ground's edge
 @pytest.mark.parametrize("light", [(-20, 110, 200.0), (30, 40, 120.0), (0, 0, 60.0)])
-def test_vectorised_shadow_polygons_equal_the_general_path(light):
+def test_vectorised_shadow_polygons_equal_the_general_path(light, half):
     from rasterjit import pipeline as pl
     rng = np.random.default_rng(0)
-    square = np.array([[-500, -500], [500, -500], [500, 500], [-500, 500.0]])
+    square = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1.0]]) * half
     lo = rng.uniform(-200, 200, (200, 3))
     lo[:, 2] = rng.uniform(-20, 80, 200)
     hi = lo + rng.uniform(1, 100, (200, 3))
