@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["qoi_encode", "qoi_decode", "raw_encode", "raw_decode", "code_blocks",
+__all__ = ["qoi_encode", "qoi_decode", "raw_encode", "raw_decode",
            "QOI_OK", "QOI_OVERRUN", "QOI_UNDERRUN", "QOI_TRUNCATED"]
 
 QOI_OK, QOI_OVERRUN, QOI_UNDERRUN, QOI_TRUNCATED = 0, 1, 2, 3
