@@ -193,8 +193,9 @@ def raw_decode(data: bytes) -> np.ndarray:
 
 
 @njit(cache=True)
-def _split_rows(img, max_data, out, strips):
-    """Greedy strips of whole rows whose qoi565 code fits ``max_data``.
+def _split_rows(img, max_data, allow_qoi, out, strips):
+    """Greedy strips of whole rows whose qoi565 code (raw only: raw code) fits ``max_data``;
+    a strip keeps the smaller coding.
 
     ``strips[k] = (row0, nrows, coding, offset, nbytes)``; returns the count."""
     h, w = img.shape
@@ -210,7 +211,7 @@ def _split_rows(img, max_data, out, strips):
         prev = np.int64(0)
         run = 0
         rows = 0
-        while row + rows < h:
+        while allow_qoi and row + rows < h:
             saved[:] = table
             o2, prev2, run2 = _encode_run_of(flat, (row + rows) * w, (row + rows + 1) * w,
                                              prev, run, table, out, o)
@@ -218,8 +219,8 @@ def _split_rows(img, max_data, out, strips):
                 table[:] = saved
                 break
             o, prev, run, rows = o2, prev2, run2, rows + 1
-        if rows == 0:
-            rows = 1
+        if rows == 0:   # raw: as many whole rows as fit (at least one: the caller sees to it)
+            rows = min(h - row, max(1, max_data // (2 * w)))
             coding = 0
             o = start
         else:
@@ -242,13 +243,14 @@ def _split_rows(img, max_data, out, strips):
 
 
 @njit(cache=True)
-def code_blocks(frame, blocks, max_data):
+def code_blocks(frame, blocks, max_data, allow_qoi):
     """Cut blocks ``(x, y, w, h)`` of a (H, W) RGB565 frame into packets of whole rows
-    whose qoi565 code fits ``max_data`` bytes (``max_data < 0``: raw only).
+    whose code fits ``max_data`` bytes, each the smaller of qoi565 and raw (raw only
+    when not ``allow_qoi``).
 
     Returns ``(code, strips)``: ``strips[k] = (x, y, w, nrows, coding, offset, nbytes)``
     and the packet's pixel data is ``code[offset:offset + nbytes]``.  The caller keeps
-    every block inside the frame with ``w * 2 <= |max_data|`` (a raw row always fits;
+    every block inside the frame with ``w * 2 <= max_data`` (a raw row always fits;
     PROTOCOL section 7)."""
     size = 8
     nrows = 0
@@ -263,7 +265,7 @@ def code_blocks(frame, blocks, max_data):
     for i in range(blocks.shape[0]):
         x, y, w, h = blocks[i, 0], blocks[i, 1], blocks[i, 2], blocks[i, 3]
         img = np.ascontiguousarray(frame[y:y + h, x:x + w])
-        n = _split_rows(img, max_data, out[o:], rows)
+        n = _split_rows(img, max_data, allow_qoi, out[o:], rows)
         end = o
         for j in range(n):
             strips[k, 0] = x

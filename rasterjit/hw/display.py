@@ -156,11 +156,11 @@ def _column_blocks(rects, col_max):
 
 
 @njit(cache=True)
-def _delta_kernel(frame, reference, col_max, max_data):
+def _delta_kernel(frame, reference, max_data, allow_qoi):
     """Changed rectangles of ``frame`` against ``reference``, coded, in one call:
     ``(rect count, changed pixels, code, strips)`` (see :func:`~rasterjit.hw.coding.code_blocks`)."""
     rects, changed = _changed_rect_array(frame, reference, 8, 12)
-    code, strips = code_blocks(frame, _column_blocks(rects, col_max), max_data)
+    code, strips = code_blocks(frame, _column_blocks(rects, max_data // 2), max_data, allow_qoi)
     return rects.shape[0], changed, code, strips
 
 
@@ -189,20 +189,19 @@ def _plan_lazily(frame: np.ndarray, reference: np.ndarray | None, max_payload: i
     """:func:`plan_frame` with the payloads made as they are taken, so the first packet
     can be on the wire while the rest are made."""
     max_data = max_payload - P.RECT_HEADER
-    qoi_max = max_data if allow_qoi else -1
     if reference is None:
-        return _payloads_of(*_whole_frame(frame, max_data, qoi_max)), 1, frame.size
-    nrects, changed, *delta = _delta_kernel(frame, reference, max_data // 2, qoi_max)
+        return _payloads_of(*_whole_frame(frame, max_data, allow_qoi)), 1, frame.size
+    nrects, changed, *delta = _delta_kernel(frame, reference, max_data, allow_qoi)
     if changed >= frame.size // 16:   # a large change: the whole frame may be cheaper
-        full = _whole_frame(frame, max_data, qoi_max)
+        full = _whole_frame(frame, max_data, allow_qoi)
         if _payload_cost(full[1]) < _payload_cost(delta[1]):
             return _payloads_of(*full), 1, int(changed)
     return _payloads_of(*delta), int(nrects), int(changed)
 
 
-def _whole_frame(frame: np.ndarray, max_data: int, qoi_max: int) -> tuple[np.ndarray, np.ndarray]:
+def _whole_frame(frame: np.ndarray, max_data: int, allow_qoi: bool) -> tuple[np.ndarray, np.ndarray]:
     whole = np.array([[0, 0, frame.shape[1], frame.shape[0]]], np.int64)
-    return code_blocks(frame, _column_blocks(whole, max_data // 2), qoi_max)
+    return code_blocks(frame, _column_blocks(whole, max_data // 2), max_data, allow_qoi)
 
 
 def _payload_cost(strips: np.ndarray) -> int:

@@ -293,20 +293,30 @@ def test_dirty_rects_cover_every_change_inside_the_frame_without_overlap(h, w, s
 
 
 @SETTINGS
-@given(seed=st.integers(0, 10_000), change=st.sampled_from([0.0, 0.001, 0.05, 1.0]), packet=st.sampled_from([64, 200, 1024]))
-def test_planned_packets_rebuild_the_frame_from_the_reference(seed, change, packet):
+@given(seed=st.integers(0, 10_000), change=st.sampled_from([0.0, 0.001, 0.05, 1.0]),
+       packet=st.sampled_from([64, 200, 1024]), allow_qoi=st.booleans())
+def test_planned_packets_rebuild_the_frame_from_the_reference(seed, change, packet, allow_qoi):
     rng = np.random.default_rng(seed)
     ref = np.repeat(rng.integers(0, 65536, (30, 10), dtype=np.uint16), 5, axis=1)
     new = ref.copy()
     hit = rng.random(ref.shape) < change
     new[hit] = rng.integers(0, 65536, int(hit.sum()), dtype=np.uint16)
-    payloads, _, changed = plan_frame(new, ref, packet)
+    payloads, _, changed = plan_frame(new, ref, packet, allow_qoi)
     assert changed == int((new != ref).sum())
     panel = ref.copy()
     for pl in payloads:
         assert len(pl) <= packet
         x, y, w, h, coding = P.parse_rect_header(pl)
+        assert allow_qoi or coding == P.CODING_RAW
         data = pl[P.RECT_HEADER:]
         px = qoi_decode(data, w * h)[0] if coding == P.CODING_QOI else np.frombuffer(data, ">u2")
         panel[y:y + h, x:x + w] = np.asarray(px, np.uint16).reshape(h, w)
     assert np.array_equal(panel, new)
+
+
+def test_raw_only_packets_hold_as_many_whole_rows_as_fit():
+    frame = np.random.default_rng(3).integers(0, 65536, (128, 160), dtype=np.uint16)
+    payloads, _, _ = plan_frame(frame, None, 1024, allow_qoi=False)
+    per_packet = (1024 - P.RECT_HEADER) // (2 * 160)                  # 3 rows of 160 pixels
+    assert len(payloads) == -(-128 // per_packet)
+    assert all(P.parse_rect_header(p)[3] == per_packet for p in payloads[:-1])
