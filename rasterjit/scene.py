@@ -12,6 +12,7 @@ Cubes are numbered from 1 everywhere (error messages, ``Frame.ids``,
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import tomllib
 from dataclasses import dataclass, field
@@ -196,11 +197,12 @@ class Cube:
             raise SceneError(f"{n}.corner + {n}.size overflows, got {list(self.corner)} + {list(sizes)}")
         object.__setattr__(self, "size", sizes)
         object.__setattr__(self, "reflectivity", _reflectivity(f"{n}.reflectivity", self.reflectivity))
+        object.__setattr__(self, "_far", far)
 
     @property
     def far_corner(self) -> tuple[float, float, float]:
         """The maximum corner ``corner + size``."""
-        return tuple(c + s for c, s in zip(self.corner, self.size))  # type: ignore[return-value]
+        return self._far  # type: ignore[attr-defined]
 
     def contains(self, p: tuple[float, float, float]) -> bool:
         """True when ``p`` lies inside the box or on its boundary."""
@@ -277,6 +279,10 @@ class Scene:
 
     def extent(self) -> float:
         """The largest magnitude of any coordinate of the camera, light, cubes and ground."""
+        return self._extent
+
+    @functools.cached_property
+    def _extent(self) -> float:
         big = [abs(c) for c in self.camera.eye]
         if self.light is not None:
             big += [abs(c) for c in self.light.position]
