@@ -390,10 +390,10 @@ def _shadows(scene: Scene, cam: Camera, near: float, unit: float) -> Polygons | 
     square = pl.ground_corners(g)[:, :2] / unit
     b = _PolygonBuilder(cam, near)
     lo, hi, _ = _cube_arrays(scene, unit)
-    polys = [p for p in pl.ground_shadow_polygons(lo, hi, Ps, square) if len(p) >= 3]
+    pts, counts = pl.ground_shadow_hulls(lo, hi, Ps, square)
     K = np.asarray(g.reflectivity, dtype=np.float64)
-    for k in sorted({len(p) for p in polys}):
-        same = np.array([p for p in polys if len(p) == k])                    # (m, k, 2)
+    for k in np.unique(counts[counts >= 3]).tolist():
+        same = pts[counts == k, :k]                                             # (m, k, 2)
         pw = np.concatenate([same, np.zeros(same.shape[:2] + (1,))], axis=2)
         m = len(same)
         b.add_batch(pw, np.tile(pl.GROUND_NORMAL, (m, 1)), np.tile(K, (m, 1)), np.zeros(m, np.int64))

@@ -18,7 +18,7 @@ __all__ = [
     "CameraAngles", "camera_angles", "world_to_viewer", "to_viewer", "perspective", "to_screen",
     "cube_vertices", "ground_corners", "FACE_NAMES", "FACE_CORNERS", "FACE_NORMALS",
     "shadow_lambda", "shadow_point", "diffuse", "clip_polygon_near", "clip_segment_near",
-    "ground_shadow_polygon", "length_unit",
+    "ground_shadow_polygon", "ground_shadow_polygons", "ground_shadow_hulls", "length_unit",
 ]
 
 #: Names of a cube's faces, in the order of FACE_CORNERS / FACE_NORMALS.
@@ -219,6 +219,39 @@ def clip_polygon_halfplane(poly: np.ndarray, nrm: np.ndarray, c: float) -> np.nd
     return clip_by_distance(poly, np.empty((len(poly), 0)), poly @ nrm + c)[0]
 
 
+def clip_polygons_rect(pts: np.ndarray, counts: np.ndarray, box) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`clip_polygon_rect` for m convex 2D polygons at once: ``pts`` (m, k, 2) holds
+    polygon i in ``pts[i, :counts[i]]``; returns the clipped polygons in the same padded
+    form.  Every Sutherland-Hodgman step is done for all polygons together, with the
+    crossings in the canonical order of :func:`_lerp_canonical`."""
+    u0, v0, u1, v1 = box
+    for axis, bound, keep_below in ((0, u0, False), (1, v0, False), (0, u1, True), (1, v1, True)):
+        m, k = pts.shape[:2]
+        if m == 0 or k == 0:
+            break
+        i = np.arange(k)[None, :]
+        valid = i < counts[:, None]
+        nxt = np.where(i + 1 < counts[:, None], i + 1, 0)
+        q = np.take_along_axis(pts, nxt[..., None], axis=1)
+        d = (bound - pts[..., axis]) if keep_below else (pts[..., axis] - bound)
+        dq = np.take_along_axis(d, nxt, axis=1)
+        keep, cross = valid & (d >= 0.0), valid & ((d >= 0.0) != (dq >= 0.0))
+        # the crossing from the endpoints in canonical (x, then y) order
+        swap = (q[..., 0] < pts[..., 0]) | ((q[..., 0] == pts[..., 0]) & (q[..., 1] < pts[..., 1]))
+        a, b = np.where(swap[..., None], q, pts), np.where(swap[..., None], pts, q)
+        da, db = np.where(swap, dq, d), np.where(swap, d, dq)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            x = a + (da / np.where(cross, da - db, 1.0))[..., None] * (b - a)
+        x[..., axis] = bound
+        # per polygon: vertex i (if kept), then the crossing of edge i (if any), in order
+        emit = np.stack([keep, cross], axis=2).reshape(m, 2 * k)
+        cand = np.stack([pts, x], axis=2).reshape(m, 2 * k, 2)
+        order = np.argsort(~emit, axis=1, kind="stable")
+        counts = emit.sum(axis=1)
+        pts = np.take_along_axis(cand, order[..., None], axis=1)[:, :max(int(counts.max()), 1)]
+    return pts, counts
+
+
 def clip_polygon_rect(uv: np.ndarray, attrs: np.ndarray, box) -> tuple[np.ndarray, np.ndarray]:
     """Clip a convex screen polygon (n, 2) with per-vertex attributes (n, k) that are linear
     on the screen to the rectangle box = (u0, v0, u1, v1).  Crossings are computed from the
@@ -269,23 +302,30 @@ _BOX_BITS = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0],
 
 
 def ground_shadow_polygons(lo: np.ndarray, hi: np.ndarray, Ps, square: np.ndarray) -> list[np.ndarray]:
-    """ground_shadow_polygon for n boxes at once (lo, hi of shape (n, 3)).
+    """ground_shadow_polygon for n boxes at once (lo, hi of shape (n, 3)), as a list."""
+    pts, counts = ground_shadow_hulls(lo, hi, Ps, square)
+    return [pts[i, :counts[i]] if counts[i] >= 3 else np.empty((0, 2)) for i in range(len(lo))]
+
+
+def ground_shadow_hulls(lo: np.ndarray, hi: np.ndarray, Ps, square: np.ndarray
+                        ) -> tuple[np.ndarray, np.ndarray]:
+    """ground_shadow_polygon for n boxes at once, padded: box i's polygon is
+    ``pts[i, :counts[i]]`` (counts < 3: no shadow).
 
     The common case is vectorised: a light strictly above a box casts the convex hull of its
     vertices' shadow points (eq. 5), whose corners are the vertices on the cone's facets,
-    taken in angular order; that hull clipped to the ground square is the answer.  A box with
-    a vertex level with or above the light takes the general path."""
+    taken in angular order; those hulls are clipped to the ground square together.  A box
+    with a vertex level with or above the light takes the general path."""
     Ps = np.asarray(Ps, dtype=np.float64)
     zs = Ps[2]
     n = len(lo)
-    out: list[np.ndarray] = [np.empty((0, 2))] * n
+    pts, counts = np.zeros((n, 8, 2)), np.zeros(n, dtype=np.int64)
     if zs <= 0.0 or n == 0:
-        return out
+        return pts, counts
     lo = lo.copy()
     lo[:, 2] = np.maximum(lo[:, 2], 0.0)
     cand = np.flatnonzero(hi[:, 2] > 0.0)
     fast = cand[hi[cand, 2] < zs]
-    slow = set(cand[hi[cand, 2] >= zs].tolist())
     if len(fast):
         v = lo[fast, None, :] + _BOX_BITS[None] * (hi - lo)[fast, None, :] - Ps   # (m, 8, 3)
         a, b = v[:, _PAIR_I], v[:, _PAIR_J]                                       # (m, 28, 3)
@@ -312,18 +352,22 @@ def ground_shadow_polygons(lo: np.ndarray, hi: np.ndarray, Ps, square: np.ndarra
         xhi, yhi = square.max(axis=0)
         inside = np.all(~member | ((G[..., 0] >= xlo) & (G[..., 0] <= xhi)
                                    & (G[..., 1] >= ylo) & (G[..., 1] <= yhi)), axis=1)
-        square_box = (xlo, ylo, xhi, yhi)
-        for i, box in enumerate(fast):
-            if cnt[i] < 3:
-                continue
-            if inside[i]:
-                out[box] = Gs[i, :cnt[i]]
-            else:
-                hull, _ = clip_polygon_rect(Gs[i, :cnt[i]], np.empty((cnt[i], 0)), square_box)
-                out[box] = hull if len(hull) >= 3 else np.empty((0, 2))
-    for box in sorted(slow):
-        out[box] = ground_shadow_polygon(lo[box], hi[box], Ps, square)
-    return out
+        cnt = np.where(cnt >= 3, cnt, 0)
+        out = ~inside & (cnt >= 3)
+        if out.any():   # a hull past the ground's edge: clipped (a rectangle adds <= 4 corners)
+            cg, cc = clip_polygons_rect(Gs[out], cnt[out], (xlo, ylo, xhi, yhi))
+            Gs = np.concatenate([Gs, np.zeros((len(fast), 4, 2))], axis=1)
+            pts = np.zeros((n, 12, 2))
+            Gs[out] = 0.0
+            Gs[out, :cg.shape[1]] = cg
+            cnt[out] = cc
+        pts[fast], counts[fast] = Gs, cnt
+    for box in cand[hi[cand, 2] >= zs]:
+        poly = ground_shadow_polygon(lo[box], hi[box], Ps, square)
+        if len(poly) > pts.shape[1]:
+            pts = np.concatenate([pts, np.zeros((n, len(poly) - pts.shape[1], 2))], axis=1)
+        pts[box, :len(poly)], counts[box] = poly, len(poly)
+    return pts, counts
 
 
 def cone_facets(v: np.ndarray) -> np.ndarray:

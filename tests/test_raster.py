@@ -242,3 +242,23 @@ def test_vectorised_shadow_polygons_equal_the_general_path(light, half):
         for p in fast[i]:
             assert all(cross(ref[(j + 1) % len(ref)] - ref[j], p - ref[j]) * turn >= -1e-6
                        for j in range(len(ref)))
+
+
+def test_batched_rectangle_clip_equals_one_polygon_at_a_time():
+    from rasterjit import pipeline as pl
+    rng = np.random.default_rng(0)
+    polys = []
+    for _ in range(300):
+        k = int(rng.integers(3, 9))
+        ang = np.sort(rng.uniform(0, 2 * np.pi, k))
+        polys.append(rng.uniform(-3, 3, 2) + rng.uniform(0.5, 3) * np.stack([np.cos(ang), np.sin(ang)], 1))
+    pts = np.zeros((len(polys), 8, 2))
+    counts = np.array([len(p) for p in polys])
+    for i, p in enumerate(polys):
+        pts[i, :len(p)] = p
+    box = (-2.0, -1.5, 2.5, 1.0)
+    got, got_counts = pl.clip_polygons_rect(pts, counts, box)
+    for i, p in enumerate(polys):
+        ref, _ = pl.clip_polygon_rect(p, np.empty((len(p), 0)), box)
+        assert got_counts[i] == len(ref)
+        assert np.array_equal(got[i, :got_counts[i]], ref)   # bit for bit
