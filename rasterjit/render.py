@@ -114,17 +114,18 @@ def render(scene: Scene, shading: str = "bilinear", *, precision: str = "float64
                                     abs(g.ray0).max()) > FLOAT32_LIMIT:
             raise SceneError("precision='float32' cannot resolve a field of view this close to 180 "
                              "degrees (the pixel rays leave float32's range); use precision='float64'")
-        centre = _rasterize(scene, g, shading, shadows, ft, stages)
+        K = _reflectivity(scene, ft)
+        centre = _rasterize(scene, g, shading, shadows, K, ft, stages)
         rgb = buffers.empty((H, W, 3), np.uint8)   # _post or resolve writes every pixel
         if samples == 1 or not len(g.faces):  # nothing to anti-alias without surfaces
-            i_range = _post(scene, g, centre, rgb, ft, stages)
+            i_range = _post(scene, g, centre, rgb, K, ft, stages)
         else:
             n = math.isqrt(samples)
             gs = geometry.build(scene, shading, size=(n * W, n * H), scale=n * g.scale,
                                 with_lines=False)
-            fine = _rasterize(scene, gs, shading, shadows, ft, stages)
+            fine = _rasterize(scene, gs, shading, shadows, K, ft, stages)
             fine_rgb = buffers.empty((n * H, n * W, 3), np.uint8)
-            i_range = _post(scene, gs, fine, fine_rgb, ft, stages)
+            i_range = _post(scene, gs, fine, fine_rgb, K, ft, stages)
             kernels.resolve(fine_rgb, n, rgb)
             stages.append("resolve")
         if len(g.lines):
@@ -135,7 +136,7 @@ def render(scene: Scene, shading: str = "bilinear", *, precision: str = "float64
     lit = scene.light is not None
     return Frame(rgb=rgb, ids=centre.ids, shadow=centre.shadow, scale=g.scale,
                  intensity_range=i_range, shading=shading, stages=tuple(dict.fromkeys(stages)),
-                 make_arrays=lambda: _float_arrays(centre, _reflectivity(scene, ft), lit, g.unit))
+                 make_arrays=lambda: _float_arrays(centre, K, lit, g.unit))
 
 
 def _reflectivity(scene: Scene, ft) -> np.ndarray:
@@ -143,8 +144,8 @@ def _reflectivity(scene: Scene, ft) -> np.ndarray:
     K = np.zeros((len(scene.cubes) + 1, 3), dtype=ft)
     if scene.ground is not None:
         K[0] = scene.ground.reflectivity
-    for k, cube in enumerate(scene.cubes, start=1):
-        K[k] = cube.reflectivity
+    if scene.cubes:
+        K[1:] = [cube.reflectivity for cube in scene.cubes]
     return K
 
 
@@ -169,9 +170,10 @@ def _no_surfaces(H: int, W: int, ft) -> _Surfaces:
                      shade=np.empty((0, 0), dtype=ft), shadow=buffers.full((H, W), False, np.bool_))
 
 
-def _rasterize(scene: Scene, g: geometry.FrameGeometry, shading: str, shadows: str, ft,
-               stages: list[str]) -> _Surfaces:
-    """Visibility and diffuse shading of every surface, then the shadows."""
+def _rasterize(scene: Scene, g: geometry.FrameGeometry, shading: str, shadows: str,
+               K: np.ndarray, ft, stages: list[str]) -> _Surfaces:
+    """Visibility and diffuse shading of every surface, then the shadows (K: reflectivity by
+    id, from _reflectivity)."""
     H, W = g.height, g.width
     f = g.faces
     if not len(f):
@@ -209,7 +211,7 @@ def _rasterize(scene: Scene, g: geometry.FrameGeometry, shading: str, shadows: s
     if shadows == "exact":
         if len(scene.cubes):
             eps = ft(1e-9 if ft is np.float64 else 1e-4)
-            kernels.shadow_rays(s.ids, s.inv_z, s.shade, s.shadow, _reflectivity(scene, ft),
+            kernels.shadow_rays(s.ids, s.inv_z, s.shade, s.shadow, K,
                                 *_cast(ft, g.eye, g.light, g.ray0, g.ray_u, g.ray_v, g.box_lo, g.box_hi),
                                 eps, ft)
             stages.append("shadow_rays")
@@ -221,8 +223,8 @@ def _rasterize(scene: Scene, g: geometry.FrameGeometry, shading: str, shadows: s
     return s
 
 
-def _post(scene: Scene, g: geometry.FrameGeometry, s: _Surfaces, rgb: np.ndarray, ft,
-          stages: list[str]) -> tuple[float, float]:
+def _post(scene: Scene, g: geometry.FrameGeometry, s: _Surfaces, rgb: np.ndarray,
+          K: np.ndarray, ft, stages: list[str]) -> tuple[float, float]:
     """The seed's post-processing into every pixel of rgb (background black; the unshaded
     colours without a light); returns the raw (I_min, I_max) it mapped to (floor, 255)."""
     f = g.faces
@@ -237,7 +239,6 @@ def _post(scene: Scene, g: geometry.FrameGeometry, s: _Surfaces, rgb: np.ndarray
         idx[f.poly_id] = np.arange(len(f.poly_id))
         rgb[surface] = colors[idx[s.ids[surface]]]
         return (math.nan, math.nan)
-    K = _reflectivity(scene, ft)
     lo, hi = kernels.intensity_range(s.shade, s.ids, K)
     if not lo <= hi:  # surfaces were set up but none covers a sample
         rgb.fill(0)
