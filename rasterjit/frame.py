@@ -23,19 +23,27 @@ class Frame:
     - ``scale``: pixels per projection-plane unit used (fitted when the scene gave none).
     - ``intensity_range``: (I_min, I_max) that post-processing mapped to (floor, 255).
 
-    ``intensity`` and ``depth`` are made from the kernels' buffers the first time they are
-    read (a frame only shown on an LCD never pays for its 40 bytes a pixel of float64).
+    ``ids``, ``intensity`` and ``depth`` are made from the kernels' buffers the first time they
+    are read (a frame only shown on an LCD never pays for their 44 bytes a pixel).
     """
 
     rgb: np.ndarray
-    ids: np.ndarray
     shadow: np.ndarray
     scale: float
     intensity_range: tuple[float, float]
     shading: str = "bilinear"
     stages: tuple[str, ...] = field(default=())
+    make_ids: Callable[[], np.ndarray] | None = field(default=None, repr=False)
     make_arrays: Callable[[], tuple[np.ndarray, np.ndarray]] | None = field(default=None, repr=False)
+    _ids: np.ndarray | None = field(default=None, repr=False)
     _arrays: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)
+
+    @property
+    def ids(self) -> np.ndarray:
+        if self._ids is None:
+            self._ids = self.make_ids()
+            self.make_ids = None
+        return self._ids
 
     def _float_arrays(self) -> tuple[np.ndarray, np.ndarray]:
         if self._arrays is None:

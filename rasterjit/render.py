@@ -2,7 +2,9 @@
 
 It builds the host geometry and runs only the kernel stages the scene needs: no light, no
 diffuse or shadow stage; no ground, no shadow fill; no lines, no line kernel; one sample a
-pixel, no supersampling pass.  Kernels that are not run are never compiled.
+pixel, no supersampling pass.  Kernels that are not run are never compiled (the shading
+and shadow stages are modes of the one raster kernel, kernels.rasterize, which skips what a
+scene does not need at run time).
 """
 from __future__ import annotations
 
@@ -36,14 +38,31 @@ FLOAT32_LIMIT = 1e36
 REFERENCE = dict(shading="exact", precision="float64", samples=16, lines="wu", shadows="exact")
 
 
-@dataclass
-class _Surfaces:
-    """The per-sample buffers of one rasterization pass."""
+#: kernels.rasterize's shading mode for each render() shading.
+_MODES = {"flat": kernels.FLAT, "bilinear": kernels.BILINEAR, "perspective": kernels.PERSPECTIVE,
+          "exact": kernels.EXACT}
+_STAGE = {"flat": "raster_flat", "bilinear": "raster_gouraud", "perspective": "raster_gouraud",
+          "exact": "raster_exact"}
 
-    ids: np.ndarray
-    inv_z: np.ndarray
-    shade: np.ndarray
-    shadow: np.ndarray
+
+@dataclass
+class _Pass:
+    """One rasterization pass: its per-sample buffers and what the kernels that read them
+    need (the polygons, in the pass's precision, and the shading mode and arrays)."""
+
+    face: np.ndarray        # (H, W) int32 polygon index, -1 background
+    shadow: np.ndarray      # (H, W) bool
+    polygons: tuple         # (vx, vy, start, plane)
+    poly_id: np.ndarray     # (n,) Frame id of each polygon
+    refl: np.ndarray        # (n, 3) reflectivity of each polygon
+    mode: int
+    sp: tuple               # kernels.rasterize's shading arrays
+    i_range: tuple[float, float]  # (I_min, I_max) over the pass's samples, normalised units
+
+    def ids(self) -> np.ndarray:
+        ids = buffers.empty(self.face.shape, np.int32)
+        kernels.ids_of(self.face, self.poly_id, ids)
+        return ids
 
 
 def _check(name: str, value, allowed) -> None:
@@ -133,10 +152,9 @@ def render(scene: Scene, shading: str = "bilinear", *, precision: str = "float64
             draw = kernels.draw_lines_wu if lines == "wu" else kernels.draw_lines
             draw(rgb, ln.x0, ln.y0, ln.x1, ln.y1, ln.colors)
             stages.append("draw_lines_wu" if lines == "wu" else "draw_lines")
-    lit = scene.light is not None
-    return Frame(rgb=rgb, ids=centre.ids, shadow=centre.shadow, scale=g.scale,
-                 intensity_range=i_range, shading=shading, stages=tuple(dict.fromkeys(stages)),
-                 make_arrays=lambda: _float_arrays(centre, K, lit, g.unit))
+    return Frame(rgb=rgb, shadow=centre.shadow, scale=g.scale, intensity_range=i_range,
+                 shading=shading, stages=tuple(dict.fromkeys(stages)), make_ids=centre.ids,
+                 make_arrays=lambda: _float_arrays(centre, K, g.unit))
 
 
 def _reflectivity(scene: Scene, ft) -> np.ndarray:
@@ -149,14 +167,13 @@ def _reflectivity(scene: Scene, ft) -> np.ndarray:
     return K
 
 
-def _float_arrays(s: _Surfaces, K: np.ndarray, lit: bool, unit: float) -> tuple[np.ndarray, np.ndarray]:
+def _float_arrays(p: _Pass, K: np.ndarray, unit: float) -> tuple[np.ndarray, np.ndarray]:
     """The Frame's float64 intensity (world units) and depth from a pass's buffers."""
-    H, W = s.ids.shape
-    if s.inv_z.size == 0:  # nothing but lines (or nothing at all): no surface kernel ran
-        return np.full((H, W, 3), np.nan), np.full((H, W), np.inf)
+    H, W = p.face.shape
     intensity = buffers.empty((H, W, 3), np.float64)
     depth = buffers.empty((H, W), np.float64)
-    kernels.finish(s.shade, s.inv_z, s.ids, K, lit, 1.0 / unit ** 2, unit, intensity, depth)
+    kernels.finish(p.face, p.shadow, *p.polygons, p.poly_id, p.mode, p.sp, K, 1.0 / unit ** 2,
+                   unit, intensity, depth, K.dtype.type)
     return intensity, depth
 
 
@@ -164,16 +181,54 @@ def _cast(ft, *arrays):
     return tuple(np.ascontiguousarray(a, dtype=ft) for a in arrays)
 
 
-def _no_surfaces(H: int, W: int, ft) -> _Surfaces:
-    """The buffers of a pass that rasterizes nothing: background everywhere."""
-    return _Surfaces(ids=buffers.full((H, W), -1, np.int32), inv_z=np.zeros((0, 0), dtype=ft),
-                     shade=np.empty((0, 0), dtype=ft), shadow=buffers.full((H, W), False, np.bool_))
+def _shading_arrays(g: geometry.FrameGeometry, f: geometry.Polygons, shading: str, ft) -> tuple:
+    """kernels.rasterize's ``sp`` = (vI, pscale, value, n_dot_r, eye, light, ray0, ray_u, ray_v)
+    for `shading`, in ft (the arrays a mode does not read are empty)."""
+    none = np.empty(0)
+    vI = {"bilinear": f.vI, "perspective": f.vIz}.get(shading, none)
+    pscale = f.pscale if shading == "perspective" else none
+    value = f.value if shading == "flat" else none
+    light = g.light if g.light is not None else np.zeros(3)
+    n_dot_r = np.sum(f.normal * (light - f.anchor), axis=1) if shading == "exact" else none
+    return _cast(ft, vI, pscale, value, n_dot_r, g.eye, light, g.ray0, g.ray_u, g.ray_v)
+
+
+def _shadow_arrays(scene: Scene, g: geometry.FrameGeometry, f: geometry.Polygons, shadows: str,
+                   ft) -> tuple[int, tuple, tuple]:
+    """(shadow_mode, spoly, boxes) for kernels.rasterize: the shadow polygons when the seed's
+    method applies (ground visible, some cube casting), shadow rays for "exact" with cubes."""
+    mode = kernels.NO_SHADOWS
+    sh = g.shadows
+    if scene.light is None:
+        pass
+    elif shadows == "exact":
+        if len(scene.cubes):
+            mode = kernels.SHADOW_RAYS
+    elif sh is not None and len(sh) and (f.poly_id == 0).any():
+        mode = kernels.SHADOW_POLYGONS
+    if mode == kernels.SHADOW_POLYGONS:
+        spoly = _cast(ft, sh.vx, sh.vy) + _cast(np.int64, sh.start, sh.r0, sh.r1)
+    else:
+        spoly = _cast(ft, np.empty(0), np.empty(0)) + _cast(np.int64, np.zeros(1), np.empty(0),
+                                                           np.empty(0))
+    eps = 1e-9 if ft is np.float64 else 1e-4
+    boxes = _cast(ft, g.box_lo.reshape(-1, 3), g.box_hi.reshape(-1, 3), [eps])
+    return mode, spoly, boxes
+
+
+def _no_surfaces(H: int, W: int, ft) -> _Pass:
+    """A pass that rasterizes nothing: background everywhere."""
+    none = np.empty(0, dtype=ft)
+    return _Pass(face=buffers.full((H, W), -1, np.int32), shadow=buffers.full((H, W), False, np.bool_),
+                 polygons=(none, none, np.zeros(1, np.int64), np.empty((0, 3), dtype=ft)),
+                 poly_id=np.empty(0, np.int64), refl=np.empty((0, 3)), mode=kernels.IDS,
+                 sp=(none,) * 4 + (np.zeros(3, dtype=ft),) * 5, i_range=(math.inf, -math.inf))
 
 
 def _rasterize(scene: Scene, g: geometry.FrameGeometry, shading: str, shadows: str,
-               K: np.ndarray, ft, stages: list[str]) -> _Surfaces:
-    """Visibility and diffuse shading of every surface, then the shadows (K: reflectivity by
-    id, from _reflectivity)."""
+               K: np.ndarray, ft, stages: list[str]) -> _Pass:
+    """Visibility, diffuse shading and shadows of every sample, and the intensity range, in
+    one kernel (K: reflectivity by id, from _reflectivity)."""
     H, W = g.height, g.width
     f = g.faces
     if not len(f):
@@ -187,62 +242,41 @@ def _rasterize(scene: Scene, g: geometry.FrameGeometry, shading: str, shadows: s
             f = f.subset(fits)
             if not len(f):
                 return _no_surfaces(H, W, ft)
-    # the raster kernel clears ids and inv_z row by row (see rasterjit.kernels.raster)
-    s = _Surfaces(ids=buffers.empty((H, W), np.int32), inv_z=buffers.empty((H, W), ft),
-                  shade=buffers.empty((H, W), ft), shadow=buffers.full((H, W), False, np.bool_))
-    vx, vy, plane = _cast(ft, f.vx, f.vy, f.plane)
-    common = (vx, vy, f.start, f.r0, f.r1, plane, f.poly_id)
-    if scene.light is None:
-        kernels.raster_ids(s.ids, s.inv_z, *common, ft)
-        stages.append("raster_ids")
-        return s
-    if shading == "flat":
-        kernels.raster_flat(s.ids, s.inv_z, s.shade, *common, *_cast(ft, f.value), ft)
-    elif shading in ("bilinear", "perspective"):
-        persp = shading == "perspective"
-        vI = f.vIz if persp else f.vI
-        kernels.raster_gouraud(s.ids, s.inv_z, s.shade, vx, vy, *_cast(ft, vI), f.start, f.r0,
-                               f.r1, plane, f.poly_id, persp, *_cast(ft, f.pscale), ft)
-    else:
-        n_dot_r = np.sum(f.normal * (g.light - f.anchor), axis=1)
-        kernels.raster_exact(s.ids, s.inv_z, s.shade, *common,
-                             *_cast(ft, n_dot_r, g.eye, g.light, g.ray0, g.ray_u, g.ray_v), ft)
-    stages.append({"flat": "raster_flat", "exact": "raster_exact"}.get(shading, "raster_gouraud"))
-    if shadows == "exact":
-        if len(scene.cubes):
-            eps = ft(1e-9 if ft is np.float64 else 1e-4)
-            kernels.shadow_rays(s.ids, s.inv_z, s.shade, s.shadow, K,
-                                *_cast(ft, g.eye, g.light, g.ray0, g.ray_u, g.ray_v, g.box_lo, g.box_hi),
-                                eps, ft)
-            stages.append("shadow_rays")
-    elif g.shadows is not None and len(g.shadows) and (f.poly_id == 0).any():
-        sh = g.shadows
-        kernels.fill_shadow(s.ids, s.shade, s.shadow, *_cast(ft, sh.vx, sh.vy), sh.start, sh.r0,
-                            sh.r1, ft)
-        stages.append("fill_shadow")
-    return s
+    lit = scene.light is not None
+    mode = _MODES[shading] if lit else kernels.IDS
+    sp = _shading_arrays(g, f, shading, ft)
+    shadow_mode, spoly, boxes = _shadow_arrays(scene, g, f, shadows, ft)
+    # the kernel writes every sample of face and shadow (see rasterjit.kernels.raster)
+    p = _Pass(face=buffers.empty((H, W), np.int32), shadow=buffers.empty((H, W), np.bool_),
+              polygons=_cast(ft, f.vx, f.vy) + (f.start, _cast(ft, f.plane)[0]),
+              poly_id=f.poly_id, refl=f.refl, mode=mode, sp=sp, i_range=(math.inf, -math.inf))
+    lo, hi = kernels.rasterize(p.face, p.shadow, *p.polygons[:3], f.r0, f.r1, p.polygons[3],
+                               f.poly_id, mode, sp, shadow_mode, spoly, boxes, K, ft)
+    p.i_range = (float(lo), float(hi))
+    stages.append(_STAGE[shading] if lit else "raster_ids")
+    if shadow_mode != kernels.NO_SHADOWS:
+        stages.append("fill_shadow" if shadow_mode == kernels.SHADOW_POLYGONS else "shadow_rays")
+    return p
 
 
-def _post(scene: Scene, g: geometry.FrameGeometry, s: _Surfaces, rgb: np.ndarray,
+def _post(scene: Scene, g: geometry.FrameGeometry, p: _Pass, rgb: np.ndarray,
           K: np.ndarray, ft, stages: list[str]) -> tuple[float, float]:
     """The seed's post-processing into every pixel of rgb (background black; the unshaded
     colours without a light); returns the raw (I_min, I_max) it mapped to (floor, 255)."""
-    f = g.faces
-    if not len(f):
+    if not len(p.poly_id):
         rgb.fill(0)
         return (math.nan, math.nan)
-    if scene.light is None:
+    if p.mode == kernels.IDS:
         rgb.fill(0)
-        surface = s.ids >= 0
-        colors = np.round(255.0 * np.vstack([f.refl, [[0, 0, 0]]])).astype(np.uint8)
-        idx = np.full(len(scene.cubes) + 1, len(f.poly_id), dtype=np.int64)
-        idx[f.poly_id] = np.arange(len(f.poly_id))
-        rgb[surface] = colors[idx[s.ids[surface]]]
+        surface = p.face >= 0
+        colors = np.round(255.0 * p.refl).astype(np.uint8)
+        rgb[surface] = colors[p.face[surface]]
         return (math.nan, math.nan)
-    lo, hi = kernels.intensity_range(s.shade, s.ids, K)
+    lo, hi = p.i_range
     if not lo <= hi:  # surfaces were set up but none covers a sample
         rgb.fill(0)
         return (math.nan, math.nan)
-    kernels.to_levels(s.shade, s.ids, K, lo, hi, float(scene.screen.floor), rgb, ft)
+    kernels.to_levels(p.face, p.shadow, *p.polygons, p.poly_id, p.mode, p.sp, K, lo, hi,
+                      float(scene.screen.floor), rgb, ft)
     stages.append("post")
-    return (float(lo) / g.unit ** 2, float(hi) / g.unit ** 2)
+    return (lo / g.unit ** 2, hi / g.unit ** 2)

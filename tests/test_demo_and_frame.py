@@ -7,7 +7,7 @@ from PIL import Image
 
 import rasterjit as rj
 from rasterjit.frame import rgb_to_rgb565
-from rasterjit.kernels import to_levels
+from rasterjit.kernels import FLAT, to_levels
 
 from helpers import run_cli
 
@@ -99,14 +99,24 @@ def test_rgb565_packs_5_6_5_bits():
     np.testing.assert_array_equal(v >> 11, f.rgb[:, :, 0] >> 3)
 
 
-def test_uniform_frame_does_not_divide_by_zero():
-    ids = np.zeros((4, 5), dtype=np.int32)
+def _uniform_levels(value: float, ft) -> np.ndarray:
+    """to_levels of a 4 x 5 frame covered by one flat-shaded polygon (K = 1) whose range is
+    the single value it has."""
+    face = np.zeros((4, 5), dtype=np.int32)
+    shadow = np.zeros((4, 5), dtype=np.bool_)
     rgb = np.zeros((4, 5, 3), dtype=np.uint8)
-    K = np.ones((1, 3))
-    to_levels(np.full((4, 5), 3e-5), ids, K, 3e-5, 3e-5, 20.0, rgb, np.float64)
-    assert (rgb == 255).all()
-    to_levels(np.zeros((4, 5), np.float32), ids, K.astype(np.float32), 0.0, 0.0, 20.0, rgb, np.float32)
-    assert (rgb == 20).all()
+    square = np.array([0.0, 5.0, 5.0, 0.0], ft), np.array([0.0, 0.0, 4.0, 4.0], ft)
+    plane = np.array([[0.0, 0.0, 1.0]], ft)
+    none = np.empty(0, ft)
+    sp = (none, none, np.array([value], ft)) + (np.zeros(3, ft),) * 6
+    to_levels(face, shadow, *square, np.array([0, 4]), plane, np.array([0]), FLAT, sp,
+              np.ones((1, 3), ft), value, value, 20.0, rgb, ft)
+    return rgb
+
+
+def test_uniform_frame_does_not_divide_by_zero():
+    assert (_uniform_levels(3e-5, np.float64) == 255).all()
+    assert (_uniform_levels(0.0, np.float32) == 20).all()
 
 
 def test_ground_lit_from_below_is_dark_at_the_floor():

@@ -20,9 +20,10 @@ from rasterjit import geometry
 
 ROOT = Path(__file__).resolve().parent.parent
 
-SHADING_KERNELS = {"raster_flat", "raster_gouraud", "raster_exact"}
-SHADOW_KERNELS = {"fill_shadow", "shadow_rays"}
-POST_KERNELS = {"intensity_range", "to_levels", "resolve"}
+#: Stage names (Frame.stages) of the shading and shadow work, and the post-processing kernels.
+SHADING_STAGES = {"raster_flat", "raster_gouraud", "raster_exact"}
+SHADOW_STAGES = {"fill_shadow", "shadow_rays"}
+POST_KERNELS = {"to_levels", "resolve"}
 
 #: Runs in a fresh interpreter: renders the scene given as JSON (a scene dict of the TOML
 #: schema plus render() options) and prints the compiled signatures of every kernel.
@@ -66,7 +67,7 @@ FULL = dict(NO_LIGHT, light={"position": [-20, 110, 200]}, axes={"length": 50}, 
 def test_every_kernel_is_a_numba_dispatcher_the_probe_sees(tmp_path):
     sig, _ = compiled(tmp_path, FULL)
     assert set(rj.kernels.__all__) <= set(sig)
-    assert {"draw_lines", "draw_lines_wu", "raster_ids", "fill_shadow", "to_levels"} <= set(sig)
+    assert {"draw_lines", "draw_lines_wu", "rasterize", "to_levels", "finish", "ids_of"} <= set(sig)
 
 
 def test_a_lines_only_scene_compiles_only_the_line_kernel(tmp_path):
@@ -87,21 +88,21 @@ def test_a_scene_without_light_runs_no_shading_shadow_or_post_kernel(tmp_path):
     for shading in ("bilinear", "exact"):
         sig, stages = compiled(tmp_path / shading, NO_LIGHT, shading=shading, shadows="exact")
         got = used(sig)
-        assert "raster_ids" in got and sig["raster_ids"] == 1
-        assert not got & (SHADING_KERNELS | SHADOW_KERNELS | POST_KERNELS), sig
+        assert "rasterize" in got and sig["rasterize"] == 1
+        assert not got & POST_KERNELS, sig
+        assert not set(stages) & (SHADING_STAGES | SHADOW_STAGES)
         assert "draw_lines" not in got and "draw_lines_wu" not in got
-        # only the visibility pass and at most the frame's finishing pass
-        assert got <= {"raster_ids", "finish"}, sig
+        # only the visibility pass and at most the frame's arrays
+        assert got <= {"rasterize", "finish", "ids_of"}, sig
         assert stages == ["raster_ids"]
 
 
 def test_the_full_scene_compiles_what_it_uses_once(tmp_path):
-    """The positive control: the demo compiles its shading, shadow, post and line kernels,
-    one signature each, and nothing it does not run."""
+    """The positive control: the demo compiles its raster, post and line kernels, one
+    signature each, and nothing it does not run (the Frame's arrays are not read)."""
     sig, stages = compiled(tmp_path, FULL)
-    assert {"raster_gouraud", "fill_shadow", "intensity_range", "to_levels", "draw_lines"} <= used(sig)
-    assert not used(sig) & {"raster_ids", "raster_flat", "raster_exact", "shadow_rays", "draw_lines_wu",
-                            "resolve"}
+    assert {"rasterize", "to_levels", "draw_lines"} <= used(sig)
+    assert not used(sig) & {"draw_lines_wu", "resolve", "finish", "ids_of", "fill_flat"}
     assert all(n <= 1 for n in sig.values()), sig
     assert stages[:2] == ["raster_gouraud", "fill_shadow"]
 
@@ -131,7 +132,7 @@ def test_a_scene_without_ground_never_fills_a_shadow(shading, shadows):
 @pytest.mark.parametrize("shadows", ["polygon", "exact"])
 def test_a_scene_without_cubes_casts_no_shadow(shadows):
     f = rj.render(_scene(cubes=()), shadows=shadows)
-    assert not set(f.stages) & SHADOW_KERNELS
+    assert not set(f.stages) & SHADOW_STAGES
     assert not f.shadow.any()
 
 

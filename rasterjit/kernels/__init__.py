@@ -4,10 +4,9 @@ The host layer (rasterjit.pipeline, rasterjit.geometry, rasterjit.render) valida
 clips every argument before a kernel runs; the kernels have no bounds checks in production
 builds (see _config for the checked build)."""
 from .lines import draw_lines, draw_lines_wu
-from .post import finish, intensity_range, resolve, to_levels
-from .raster import (fill_flat, fill_shadow, raster_exact, raster_flat, raster_gouraud, raster_ids,
-                     shadow_rays)
+from .post import finish, ids_of, resolve, to_levels
+from .raster import (BILINEAR, EXACT, FLAT, IDS, NO_SHADOWS, PERSPECTIVE, SHADOW_POLYGONS,
+                     SHADOW_RAYS, fill_flat, rasterize)
 
-__all__ = ["draw_lines", "draw_lines_wu", "fill_flat", "finish", "fill_shadow", "intensity_range",
-           "raster_exact", "raster_flat", "raster_gouraud", "raster_ids", "resolve",
-           "shadow_rays", "to_levels"]
+__all__ = ["draw_lines", "draw_lines_wu", "fill_flat", "finish", "ids_of", "rasterize", "resolve",
+           "to_levels"]

@@ -13,3 +13,7 @@ CACHE = not BOUNDSCHECK
 #: t, t + STRIPES, ...), so threads share the sky and the ground alike whatever the
 #: picture (a static split into top and bottom halves leaves one thread idle).
 STRIPES = 64
+#: Floating-point division follows IEEE 754 (Numba's error_model="numpy"): the host layer
+#: hands the kernels no zero divisor, and Python's model tests every divisor for zero, a
+#: branch that keeps the pixel loops from being vectorised.
+ERRORS = "numpy"

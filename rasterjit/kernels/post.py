@@ -1,77 +1,87 @@
 """The seed's post-processing (April 20) as kernels: the frame's range of raw diffuse
-values [I_min, I_max] mapped linearly onto [floor, 255] (8 bits a primary); and the
-resolve of a supersampled picture (the mean of each pixel's samples)."""
+values [I_min, I_max] (found by rasterize) mapped linearly onto [floor, 255] (8 bits a
+primary); the resolve of a supersampled picture (the mean of each pixel's samples); and the
+Frame's ids, intensity and depth arrays, made from a pass's polygon-index buffer when read."""
 import math
 
 import numpy as np
 from numba import njit, prange
 
-from ._config import CACHE, PARALLEL, STRIPES
+from ._config import CACHE, ERRORS, PARALLEL, STRIPES
+from .raster import IDS, depth_row, row_runs, shade_row
 
 
-@njit(parallel=PARALLEL, cache=CACHE)
-def intensity_range(shade, ids, K):
-    """(I_min, I_max) of I_c = K[id, c] shade over every channel of every surface pixel
-    (ids >= 0), the products in shade's precision; (inf, -inf) when the frame has no
-    surface pixel."""
-    H, W = ids.shape
-    lo = np.full(H, np.inf)
-    hi = np.full(H, -np.inf)
-    for t in prange(STRIPES):
-        for row in range(t, H, STRIPES):
-            a = np.inf
-            b = -np.inf
-            for col in range(W):
-                pid = ids[row, col]
-                if pid >= 0:
-                    g = shade[row, col]
-                    for c in range(3):
-                        v = K[pid, c] * g
-                        if v < a:
-                            a = v
-                        if v > b:
-                            b = v
-            lo[row] = a
-            hi[row] = b
-    return lo.min(), hi.max()
-
-
-@njit(parallel=PARALLEL, cache=CACHE)
-def to_levels(shade, ids, K, i_min, i_max, floor, rgb, ft):
-    """L = floor + (255 - floor)(I - I_min)/(I_max - I_min), rounded, with I_c = K[id, c] shade,
-    on surface pixels, in precision ft; background pixels (ids < 0) black.  A uniform frame
-    (I_max = I_min) is at 255 when lit and at the floor when dark."""
-    H, W = ids.shape
+@njit(parallel=PARALLEL, cache=CACHE, error_model=ERRORS)
+def to_levels(face, shadow, vx, vy, start, plane, poly_id, mode, sp, K, i_min, i_max, floor,
+              rgb, ft):
+    """L = floor + (255 - floor)(I - I_min)/(I_max - I_min), rounded, with I_c = K[id, c] shade
+    on surface pixels, in precision ft; background pixels (face < 0) black.  The shades are
+    recomputed from ``face`` by :func:`rasterjit.kernels.raster.shade_row` (0 where
+    ``shadow``), the values :func:`rasterjit.kernels.raster.rasterize` found the range of.
+    A uniform frame (I_max = I_min) is at 255 when lit and at the floor when dark."""
+    H, W = face.shape
     zero = ft(0.0)
+    half = ft(0.5)
     lo = ft(i_min)
     span = ft(i_max) - lo
     fl = ft(floor)
     gain = (ft(255.0) - fl) / span if span > zero else zero
     flat = ft(255.0) if i_max > 0.0 else fl
+    out = rgb.reshape(-1)
     for t in prange(STRIPES):
+        shr = np.empty(W, ft)
+        rs = np.empty(W + 1, np.int64)
+        rf = np.empty(W, np.int32)
+        lv = np.empty(3 * W, np.uint8)   # the row's levels, in cache until copied out whole
         for row in range(t, H, STRIPES):
-            for col in range(W):
-                pid = ids[row, col]
-                if pid < 0:
-                    rgb[row, col, 0] = 0
-                    rgb[row, col, 1] = 0
-                    rgb[row, col, 2] = 0
-                    continue
-                g = shade[row, col]
-                for c in range(3):
-                    if span > zero:
-                        L = fl + gain * (K[pid, c] * g - lo)
-                    else:
-                        L = flat
-                    L = math.floor(L + 0.5)
-                    if L < 0.0:
-                        L = 0.0
-                    elif L > 255.0:
-                        L = 255.0
-                    rgb[row, col, c] = np.uint8(L)
+            n_runs = row_runs(face[row], rs, rf)
+            shade_row(mode, rs, rf, n_runs, shr, ft(row) + half, vx, vy, start, plane, sp, ft)
+            _levels_row(lv, rs, rf, n_runs, shr, shadow[row], poly_id, K, span > zero, fl, gain,
+                        lo, _level(flat), zero)
+            out[3 * W * row:3 * W * (row + 1)] = lv
 
 
-@njit(parallel=PARALLEL, cache=CACHE)
+@njit(cache=CACHE, error_model=ERRORS)
+def _levels_row(lv, rs, rf, n_runs, shr, sr, poly_id, K, graded, fl, gain, lo, flat, zero):
+    """One row's levels into lv (3 bytes a pixel), run by run: black on background, flat
+    where the frame is uniform (not graded), else fl + gain (K_c shade - lo) rounded."""
+    for k in range(n_runs):
+        f = rf[k]
+        c0 = rs[k]
+        c1 = rs[k + 1]
+        if f < 0:
+            lv[3 * c0:3 * c1] = 0
+        elif graded:
+            pid = poly_id[f]
+            _levels_run(lv, shr, sr, c0, c1, K[pid, 0], K[pid, 1], K[pid, 2], fl, gain, lo, zero)
+        else:
+            lv[3 * c0:3 * c1] = flat
+
+
+@njit(cache=CACHE, error_model=ERRORS)
+def _levels_run(lv, shr, sr, c0, c1, k0, k1, k2, fl, gain, lo, zero):
+    """The levels of columns c0:c1 of a row (one polygon, reflectivity (k0, k1, k2)) into the
+    row buffer lv (3 bytes a pixel); shade 0 where sr (shadowed).  A function of its own, so
+    its loop is compiled, and vectorised, outside the parallel loop's body."""
+    for c in range(c0, c1):
+        g = zero if sr[c] else shr[c]
+        lv[3 * c] = _level(fl + gain * (k0 * g - lo))
+        lv[3 * c + 1] = _level(fl + gain * (k1 * g - lo))
+        lv[3 * c + 2] = _level(fl + gain * (k2 * g - lo))
+
+
+@njit(cache=CACHE, inline="always", error_model=ERRORS)
+def _level(L):
+    """A level rounded half up and clamped to 0..255."""
+    L = math.floor(L + 0.5)
+    if L < 0.0:
+        L = 0.0
+    elif L > 255.0:
+        L = 255.0
+    return np.uint8(L)
+
+
+@njit(parallel=PARALLEL, cache=CACHE, error_model=ERRORS)
 def resolve(samples, n, rgb):
     """rgb (H, W, 3) = the rounded mean of each pixel's n x n block of samples (nH, nW, 3)."""
     H, W = rgb.shape[0], rgb.shape[1]
@@ -87,22 +97,48 @@ def resolve(samples, n, rgb):
                     rgb[row, col, c] = np.uint8(math.floor(s * inv + 0.5))
 
 
-@njit(parallel=PARALLEL, cache=CACHE)
-def finish(shade, inv_z, ids, K, lit, inv_unit2, unit, out_intensity, out_depth):
-    """The Frame's float64 arrays in world units, in one pass: the raw diffuse value
-    I_c = K[id, c] shade (in shade's precision) / unit^2 (0 on surfaces without a light, NaN
-    on background) and the depth z_v = unit / (1/z_v) (inf on background)."""
-    H, W = ids.shape
+@njit(parallel=PARALLEL, cache=CACHE, error_model=ERRORS)
+def finish(face, shadow, vx, vy, start, plane, poly_id, mode, sp, K, inv_unit2, unit,
+           out_intensity, out_depth, ft):
+    """The Frame's float arrays from a pass's ``face`` buffer, in one pass: the raw diffuse value I_c = K[id, c] shade (in ft) /
+    unit^2 in float64 world units (shade recomputed by shade_row, 0 where ``shadow``; 0 on
+    surfaces in mode IDS, NaN on background) and the depth z_v = unit / (1/z_v) (inf on
+    background)."""
+    H, W = face.shape
+    half = ft(0.5)
+    zero = ft(0.0)
     for t in prange(STRIPES):
+        shr = np.empty(W, ft)
+        rs = np.empty(W + 1, np.int64)
+        rf = np.empty(W, np.int32)
         for row in range(t, H, STRIPES):
+            fr = face[row]
+            yc = ft(row) + half
+            n_runs = row_runs(fr, rs, rf)
+            shade_row(mode, rs, rf, n_runs, shr, yc, vx, vy, start, plane, sp, ft)
             for col in range(W):
-                if ids[row, col] < 0:
+                f = fr[col]
+                if f < 0:
                     out_depth[row, col] = np.inf
                     for c in range(3):
                         out_intensity[row, col, c] = np.nan
-                else:
-                    out_depth[row, col] = unit / np.float64(inv_z[row, col])
-                    pid = ids[row, col]
-                    for c in range(3):
-                        out_intensity[row, col, c] = (np.float64(K[pid, c] * shade[row, col]) * inv_unit2
-                                                      if lit else 0.0)
+                    continue
+                pid = poly_id[f]
+                A, B = depth_row(plane, f, yc)
+                out_depth[row, col] = unit / np.float64(A * (ft(col) + half) + B)
+                g = zero if shadow[row, col] else shr[col]
+                for c in range(3):
+                    out_intensity[row, col, c] = (np.float64(K[pid, c] * g) * inv_unit2
+                                                  if mode != IDS else 0.0)
+
+
+@njit(parallel=PARALLEL, cache=CACHE, error_model=ERRORS)
+def ids_of(face, poly_id, out_ids):
+    """Frame.ids from a pass's ``face`` buffer: poly_id of the visible polygon, -1 on
+    background."""
+    H, W = face.shape
+    for t in prange(STRIPES):
+        for row in range(t, H, STRIPES):
+            for col in range(W):
+                f = face[row, col]
+                out_ids[row, col] = poly_id[f] if f >= 0 else -1

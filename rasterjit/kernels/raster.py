@@ -12,15 +12,21 @@ Polygons are convex and given as structure-of-arrays: vertex coordinates ``vx``,
 (screen pixels) concatenated, polygon ``f`` owning vertices ``start[f]:start[f+1]``, and the
 row range ``r0[f]:r1[f]`` it may cover (precomputed by the host and clipped to the screen).
 Depth is 1/z_v, affine on the screen: ``plane[f] = (A, B, C)`` with 1/z = A u + B v + C;
-larger is nearer.  The rasterization kernels (``raster_*``) start every row they own by
-clearing it (id -1, 1/z = 0: infinitely far), so their buffers may come uninitialised and
-are first touched by the thread that uses them.  Rows are independent, so the
-kernels run rows in parallel (prange) without races.
+larger is nearer.
 
-Shading: the kernels store per pixel the diffuse factor ``shade`` = cos(phi)/|r|^2 of seed
-eq. 3 (normalised units), one value a pixel; the colour channels I_c = K_c shade come from
-the reflectivity of the pixel's object (``K[ids]``) when the frame is post-processed, so a
-pixel costs one float instead of three.
+A visibility buffer, row by row: :func:`rasterize` keeps each row's depth and shade in row
+buffers (in cache) and writes only the index of the visible polygon (``face``, 4 bytes a
+pixel) and the shadow mask; it shades the row's visible pixels once, after the depth test,
+fills the row's shadows and widens the frame's intensity range.  The post-processing
+kernels recompute the shades of a row from ``face`` with the same :func:`shade_row`, bit for
+bit, rather than read 8 bytes a pixel back from memory.  Every row is written whole from its
+row buffer (byte stores straight to memory that is not in cache wait on every cache line),
+so the buffers may come uninitialised.  Rows are independent, so the kernels run rows in
+parallel (prange) without races; the per-row work is in plain functions of their own.
+
+Shading: ``shade`` = cos(phi)/|r|^2 of seed eq. 3 (normalised units), one value a pixel; the
+colour channels I_c = K_c shade come from the reflectivity of the pixel's object
+(``K[id]``), so a pixel costs one float instead of three.
 
 Precision: the shading kernels take ``ft`` (``np.float32`` or ``np.float64``), the type all
 their arithmetic is done in; the float arrays they get are of that type.
@@ -30,13 +36,13 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from ._config import CACHE, PARALLEL, STRIPES
+from ._config import CACHE, ERRORS, PARALLEL, STRIPES
 
 #: Largest diffuse value a kernel writes (normalised units): a light on the surface itself.
 I_LIMIT = 1e30
 
 
-@njit(cache=CACHE, inline="always")
+@njit(cache=CACHE, inline="always", error_model=ERRORS)
 def row_span(vx, vy, s, e, yc):
     """Left and right crossings of the row y = yc with the convex polygon s:e.
 
@@ -67,7 +73,7 @@ def row_span(vx, vy, s, e, yc):
     return found and xl < xr, xl, al, bl, tl, xr, ar, br, tr
 
 
-@njit(cache=CACHE, inline="always")
+@njit(cache=CACHE, inline="always", error_model=ERRORS)
 def col_range(xl, xr, width):
     """Columns c0:c1 whose centres c + 0.5 lie in [xl, xr), clipped to the screen (clamped
     in floating point first, so coordinates of any size convert safely)."""
@@ -80,193 +86,271 @@ def col_range(xl, xr, width):
     return c0, c1
 
 
-@njit(cache=CACHE, inline="always")
-def _clear_row(ids, inv_z, row):
-    """Start a row of the depth test: no polygon (-1), infinitely far (1/z = 0)."""
-    for col in range(ids.shape[1]):
-        ids[row, col] = -1
-        inv_z[row, col] = 0.0
+#: Shading modes of :func:`rasterize`, :func:`shade_row` and the post-processing kernels.
+IDS, FLAT, BILINEAR, PERSPECTIVE, EXACT = 0, 1, 2, 3, 4
+#: Shadow modes of :func:`rasterize`.
+NO_SHADOWS, SHADOW_POLYGONS, SHADOW_RAYS = 0, 1, 2
 
 
-@njit(parallel=PARALLEL, cache=CACHE)
-def raster_ids(ids, inv_z, vx, vy, start, r0, r1, plane, poly_id, ft):
-    """Visibility only: nearest polygon id and 1/z per pixel (scenes without a light)."""
-    H, W = ids.shape
-    n = len(poly_id)
-    half = ft(0.5)
-    for t in prange(STRIPES):
-        for row in range(t, H, STRIPES):
-            _clear_row(ids, inv_z, row)
-            yc = ft(row) + half
-            for f in range(n):
-                if row < r0[f] or row >= r1[f]:
-                    continue
-                ok, xl, al, bl, tl, xr, ar, br, tr = row_span(vx, vy, start[f], start[f + 1], yc)
-                if not ok:
-                    continue
-                c0, c1 = col_range(xl, xr, W)
-                A = plane[f, 0]
-                B = plane[f, 1] * yc + plane[f, 2]
-                pid = poly_id[f]
-                for col in range(c0, c1):
-                    iz = A * (ft(col) + half) + B
-                    if iz > inv_z[row, col]:
-                        inv_z[row, col] = iz
-                        ids[row, col] = pid
+@njit(cache=CACHE, inline="always", error_model=ERRORS)
+def depth_row(plane, f, yc):
+    """(A, B) with 1/z_v = A xc + B along the row y = yc of polygon f's plane: every kernel
+    computes a pixel's 1/z_v as ``A * xc + B`` from these, so it is the same bit for bit
+    wherever it is computed."""
+    return plane[f, 0], plane[f, 1] * yc + plane[f, 2]
 
 
-@njit(parallel=PARALLEL, cache=CACHE)
-def raster_flat(ids, inv_z, shade, vx, vy, start, r0, r1, plane, poly_id, value, ft):
-    """Flat shading: one diffuse factor per polygon (value[f], computed at the face's centre)."""
-    H, W = ids.shape
-    n = len(poly_id)
-    half = ft(0.5)
-    for t in prange(STRIPES):
-        for row in range(t, H, STRIPES):
-            _clear_row(ids, inv_z, row)
-            yc = ft(row) + half
-            for f in range(n):
-                if row < r0[f] or row >= r1[f]:
-                    continue
-                ok, xl, al, bl, tl, xr, ar, br, tr = row_span(vx, vy, start[f], start[f + 1], yc)
-                if not ok:
-                    continue
-                c0, c1 = col_range(xl, xr, W)
-                A = plane[f, 0]
-                B = plane[f, 1] * yc + plane[f, 2]
-                pid = poly_id[f]
-                v = value[f]
-                for col in range(c0, c1):
-                    iz = A * (ft(col) + half) + B
-                    if iz > inv_z[row, col]:
-                        inv_z[row, col] = iz
-                        ids[row, col] = pid
-                        shade[row, col] = v
+@njit(cache=CACHE, error_model=ERRORS)
+def row_runs(fr, rs, rf):
+    """The row's runs of one polygon (``fr``: the visible polygon of every column, -1
+    background): run k covers columns rs[k]:rs[k + 1] and shows polygon rf[k].  Returns the
+    number of runs.  Every per-pixel pass over a row walks these runs, so it does its
+    per-polygon work once a run (a row has a handful) and its pixel loops are plain."""
+    W = len(fr)
+    f = fr[0]
+    n = 0
+    rs[0] = 0
+    rf[0] = f
+    for col in range(1, W):
+        g = fr[col]
+        if g != f:
+            n += 1
+            rs[n] = col
+            rf[n] = g
+            f = g
+    n += 1
+    rs[n] = W
+    return n
 
 
-@njit(parallel=PARALLEL, cache=CACHE)
-def raster_gouraud(ids, inv_z, shade, vx, vy, vI, start, r0, r1, plane, poly_id,
-                   perspective, pscale, ft):
-    """Seed "Phase I" bilinear shading: the diffuse factors vI (per vertex) are interpolated
-    along the edges to the row, then along the span (vertex -> edges -> spans); K_c is the
-    same on the whole face, so this is the seed's interpolation of I_c = K_c shade.
+@njit(cache=CACHE, error_model=ERRORS)
+def shade_row(mode, rs, rf, n_runs, out, yc, vx, vy, start, plane, sp, ft):
+    """The diffuse factor ``shade`` = cos(phi)/|r|^2 (seed eq. 3 without K) of every pixel of
+    one row, from the polygon that is visible there (the runs of :func:`row_runs`; ``out``
+    is left as it was on background and in mode IDS).
 
-    perspective: vI holds shade/z_v at the vertices instead (times pscale[f], the polygon's nearest
-    z_v, so it stays in float32's range), and the interpolated value is divided by the pixel's
-    1/z_v (times pscale[f]): the corner values interpolated perspective-correctly (linearly on
-    the surface, not on the screen)."""
-    H, W = ids.shape
-    n = len(poly_id)
-    half = ft(0.5)
-    one = ft(1.0)
-    for t in prange(STRIPES):
-        for row in range(t, H, STRIPES):
-            _clear_row(ids, inv_z, row)
-            yc = ft(row) + half
-            for f in range(n):
-                if row < r0[f] or row >= r1[f]:
-                    continue
-                ok, xl, al, bl, tl, xr, ar, br, tr = row_span(vx, vy, start[f], start[f + 1], yc)
-                if not ok:
-                    continue
-                c0, c1 = col_range(xl, xr, W)
-                if c0 >= c1:
-                    continue
-                l0 = vI[al] + tl * (vI[bl] - vI[al])
-                d0 = vI[ar] + tr * (vI[br] - vI[ar]) - l0
-                inv_w = one / (xr - xl)
-                A = plane[f, 0]
-                B = plane[f, 1] * yc + plane[f, 2]
-                pid = poly_id[f]
-                for col in range(c0, c1):
-                    xc = ft(col) + half
-                    iz = A * xc + B
-                    if iz > inv_z[row, col]:
-                        inv_z[row, col] = iz
-                        ids[row, col] = pid
-                        t = (xc - xl) * inv_w
-                        t = min(max(t, ft(0.0)), one)
-                        s = one / (iz * pscale[f]) if perspective else one
-                        shade[row, col] = (l0 + t * d0) * s
-
-
-@njit(parallel=PARALLEL, cache=CACHE)
-def raster_exact(ids, inv_z, shade, vx, vy, start, r0, r1, plane, poly_id,
-                 n_dot_r, eye, light, ray0, ray_u, ray_v, ft):
-    """Exact diffuse shading: at the surface point under every pixel centre,
-    shade = cos(phi) / |r|^2 with r = P_s - P (seed eq. 3 without K), 0 where the face turns away.
-    The surface point is P = E + z_v (ray0 + ray_u u + ray_v v): the pixel's ray in world
-    coordinates scaled by the depth from the polygon's plane.  n . r is the same at every
-    point of a plane, so it comes per polygon (n_dot_r[f] = n . (P_s - P_0), unit n): a face
-    edge-on to the light is unlit exactly, not by the rounding of each pixel."""
-    H, W = ids.shape
-    n = len(poly_id)
+    ``sp`` = (vI, pscale, value, n_dot_r, eye, light, ray0, ray_u, ray_v):
+    - FLAT: value[f], the factor at the face's centre;
+    - BILINEAR, the seed's "Phase I": the per-vertex factors vI interpolated along the edges
+      to the row, then along the span (vertex -> edges -> spans); PERSPECTIVE: vI holds
+      shade/z_v times pscale[f] (the polygon's nearest z_v, so it stays in float32's range)
+      and the interpolated value is divided by the pixel's 1/z_v times pscale[f]: the corner
+      values interpolated linearly on the surface, not on the screen;
+    - EXACT: at the surface point under the pixel centre, P = E + z_v (ray0 + ray_u u +
+      ray_v v), cos(phi)/|r|^2 = n.r / |r|^3 with r = P_s - P; n.r is the same on a whole
+      plane, so it comes per polygon (n_dot_r[f]): a face edge-on to the light is unlit
+      exactly, not by the rounding of each pixel; 0 where the face turns away.
+    The per-polygon set-up is paid once a run."""
+    vI, pscale, value, n_dot_r, eye, light, ray0, ray_u, ray_v = sp
     half = ft(0.5)
     one = ft(1.0)
     zero = ft(0.0)
     limit = ft(I_LIMIT)
-    for t in prange(STRIPES):
-        for row in range(t, H, STRIPES):
-            _clear_row(ids, inv_z, row)
-            yc = ft(row) + half
-            for f in range(n):
-                if row < r0[f] or row >= r1[f]:
-                    continue
-                ok, xl, al, bl, tl, xr, ar, br, tr = row_span(vx, vy, start[f], start[f + 1], yc)
-                if not ok:
-                    continue
-                c0, c1 = col_range(xl, xr, W)
-                A = plane[f, 0]
-                B = plane[f, 1] * yc + plane[f, 2]
-                nr = n_dot_r[f]
-                rx0 = ray0[0] + ray_v[0] * yc
-                ry0 = ray0[1] + ray_v[1] * yc
-                rz0 = ray0[2] + ray_v[2] * yc
-                pid = poly_id[f]
-                for col in range(c0, c1):
-                    xc = ft(col) + half
-                    iz = A * xc + B
-                    if iz > inv_z[row, col]:
-                        inv_z[row, col] = iz
-                        ids[row, col] = pid
-                        z = one / iz
-                        lx = light[0] - (eye[0] + z * (rx0 + ray_u[0] * xc))
-                        ly = light[1] - (eye[1] + z * (ry0 + ray_u[1] * xc))
-                        lz = light[2] - (eye[2] + z * (rz0 + ray_u[2] * xc))
-                        g = zero
-                        if nr > zero:
-                            d2 = lx * lx + ly * ly + lz * lz
-                            g = nr / (math.sqrt(d2) * d2)
-                            if not g < limit:
-                                g = limit
-                        shade[row, col] = g
+    rx0 = ray0[0] + ray_v[0] * yc
+    ry0 = ray0[1] + ray_v[1] * yc
+    rz0 = ray0[2] + ray_v[2] * yc
+    ex, ey, ez = eye[0], eye[1], eye[2]
+    Lx, Ly, Lz = light[0], light[1], light[2]
+    ux, uy, uz = ray_u[0], ray_u[1], ray_u[2]
+    for k in range(n_runs):
+        f = rf[k]
+        col = rs[k]
+        end = rs[k + 1]
+        if f < 0 or mode == IDS:
+            pass
+        elif mode == FLAT:
+            v = value[f]
+            for c in range(col, end):
+                out[c] = v
+        elif mode == EXACT:
+            nr = n_dot_r[f]
+            if not nr > zero:
+                for c in range(col, end):
+                    out[c] = zero
+            else:
+                A, B = depth_row(plane, f, yc)
+                for c in range(col, end):
+                    xc = ft(c) + half
+                    z = one / (A * xc + B)
+                    lx = Lx - (ex + z * (rx0 + ux * xc))
+                    ly = Ly - (ey + z * (ry0 + uy * xc))
+                    lz = Lz - (ez + z * (rz0 + uz * xc))
+                    d2 = lx * lx + ly * ly + lz * lz
+                    g = nr / (math.sqrt(d2) * d2)
+                    out[c] = g if g < limit else limit
+        else:
+            ok, xl, al, bl, tl, xr, ar, br, tr = row_span(vx, vy, start[f], start[f + 1], yc)
+            l0 = vI[al] + tl * (vI[bl] - vI[al])
+            d0 = vI[ar] + tr * (vI[br] - vI[ar]) - l0
+            inv_w = one / (xr - xl)
+            A, B = depth_row(plane, f, yc)
+            ps = pscale[f] if mode == PERSPECTIVE else one
+            for c in range(col, end):
+                xc = ft(c) + half
+                t = (xc - xl) * inv_w
+                t = min(max(t, zero), one)
+                s = one / ((A * xc + B) * ps) if mode == PERSPECTIVE else one
+                out[c] = (l0 + t * d0) * s
 
 
-@njit(parallel=PARALLEL, cache=CACHE)
-def fill_shadow(ids, shade, shadow, vx, vy, start, r0, r1, ft):
-    """Shadow polygons on the ground: visible ground pixels (id 0) inside a polygon receive
-    no direct light (shade 0) and are marked in the shadow mask."""
-    H, W = ids.shape
-    n = len(r0)
+@njit(cache=CACHE, error_model=ERRORS)
+def _nearest_polygons(fr, izr, row, yc, vx, vy, start, r0, r1, plane, ft):
+    """The depth test of one row: fr[col] = the polygon nearest the eye at the pixel centre
+    (largest 1/z_v; the first one drawn on a tie), -1 where none; izr its 1/z_v (0: none)."""
+    W = len(fr)
     half = ft(0.5)
+    for col in range(W):
+        fr[col] = -1
+        izr[col] = 0.0
+    for f in range(len(r0)):
+        if row < r0[f] or row >= r1[f]:
+            continue
+        ok, xl, al, bl, tl, xr, ar, br, tr = row_span(vx, vy, start[f], start[f + 1], yc)
+        if not ok:
+            continue
+        c0, c1 = col_range(xl, xr, W)
+        A, B = depth_row(plane, f, yc)
+        for col in range(c0, c1):
+            iz = A * (ft(col) + half) + B
+            if iz > izr[col]:
+                izr[col] = iz
+                fr[col] = f
+
+
+@njit(cache=CACHE, error_model=ERRORS)
+def _shadow_polygons_row(fr, shr, sr, row, yc, poly_id, spoly):
+    """Shadow polygons on the ground: visible ground pixels (polygon id 0) of the row inside
+    one receive no direct light (shade 0) and are marked in the shadow mask."""
+    svx, svy, sstart, sr0, sr1 = spoly
+    W = len(fr)
+    for s in range(len(sr0)):
+        if row < sr0[s] or row >= sr1[s]:
+            continue
+        ok, xl, al, bl, tl, xr, ar, br, tr = row_span(svx, svy, sstart[s], sstart[s + 1], yc)
+        if not ok:
+            continue
+        c0, c1 = col_range(xl, xr, W)
+        for col in range(c0, c1):
+            f = fr[col]
+            if f >= 0 and poly_id[f] == 0:
+                sr[col] = True
+                shr[col] = 0.0
+
+
+@njit(cache=CACHE, error_model=ERRORS)
+def _shadow_rays_row(fr, izr, shr, sr, yc, poly_id, K, sp, boxes, ft):
+    """Exact shadows: a shadow ray from the surface point under every lit pixel of the row
+    (K_c shade > 0 in some channel) to the light; a pixel whose ray passes through any cube's
+    interior (other than its own, which is convex) gets no direct light.  Cubes shadow the
+    ground and each other."""
+    vI, pscale, value, n_dot_r, eye, light, ray0, ray_u, ray_v = sp
+    lo, hi, eps = boxes
+    nb = lo.shape[0]
+    half = ft(0.5)
+    one = ft(1.0)
     zero = ft(0.0)
+    t_min = eps[0]
+    t_max = one - t_min
+    for col in range(len(fr)):
+        f = fr[col]
+        if f < 0:
+            continue
+        pid = poly_id[f]
+        g = shr[col]
+        if not (K[pid, 0] * g > zero or K[pid, 1] * g > zero or K[pid, 2] * g > zero):
+            continue
+        xc = ft(col) + half
+        z = one / izr[col]
+        px = eye[0] + z * (ray0[0] + ray_u[0] * xc + ray_v[0] * yc)
+        py = eye[1] + z * (ray0[1] + ray_u[1] * xc + ray_v[1] * yc)
+        pz = eye[2] + z * (ray0[2] + ray_u[2] * xc + ray_v[2] * yc)
+        dx, dy, dz = light[0] - px, light[1] - py, light[2] - pz
+        for k in range(nb):
+            if k + 1 == pid:
+                continue
+            if _segment_hits_box(px, py, pz, dx, dy, dz, lo, hi, k, t_min, t_max):
+                sr[col] = True
+                shr[col] = zero
+                break
+
+
+@njit(cache=CACHE, error_model=ERRORS)
+def _row_range(rs, rf, n_runs, shr, poly_id, K, a, b):
+    """(a, b) widened to the smallest and largest I_c = K[id, c] shade of the row's surface
+    pixels.  A run of one polygon has one K, and K_c >= 0 (validated), so the products'
+    extremes over the run are K_c times the run's extreme shades (rounding is monotone): the
+    same values as multiplying every pixel out."""
+    for k in range(n_runs):
+        f = rf[k]
+        if f < 0:
+            continue
+        g_lo = g_hi = shr[rs[k]]   # in shade's precision, as the products must be
+        for c in range(rs[k] + 1, rs[k + 1]):
+            g = shr[c]
+            g_lo = min(g_lo, g)
+            g_hi = max(g_hi, g)
+        pid = poly_id[f]
+        for c in range(3):
+            v = K[pid, c] * g_lo
+            if v < a:
+                a = v
+            v = K[pid, c] * g_hi
+            if v > b:
+                b = v
+    return a, b
+
+
+@njit(parallel=PARALLEL, cache=CACHE, error_model=ERRORS)
+def rasterize(face, shadow, vx, vy, start, r0, r1, plane, poly_id, mode, sp,
+              shadow_mode, spoly, boxes, K, ft):
+    """Visibility, diffuse shading, shadows and the frame's intensity range in one pass over
+    the rows (each row's depth and shade stay in a row buffer, in cache, and never go to
+    memory).
+
+    Writes ``face`` (H, W): the index of the polygon visible at each pixel centre (-1:
+    background), and ``shadow`` (H, W): pixels in a cube's shadow.  mode is IDS (visibility
+    only) or a shading mode of :func:`shade_row` (``sp`` its arrays); shadow_mode
+    SHADOW_POLYGONS fills the shadow polygons ``spoly`` = (vx, vy, start, r0, r1) on the
+    ground, SHADOW_RAYS casts a ray a lit pixel against the cubes ``boxes`` = (lo, hi, eps).
+    Returns (I_min, I_max) of I_c = K[id, c] shade over every channel of every surface pixel
+    (``K`` the reflectivity by id; products in precision ft); (inf, -inf) in mode IDS or
+    when no surface covers a pixel centre.  Post-processing recomputes the shades from
+    ``face`` with :func:`shade_row`, bit for bit."""
+    H, W = face.shape
+    lo = np.full(STRIPES, np.inf)
+    hi = np.full(STRIPES, -np.inf)
+    half = ft(0.5)
     for t in prange(STRIPES):
+        # the row's buffers stay in cache; face and shadow rows are copied out whole
+        izr = np.empty(W, ft)
+        shr = np.empty(W, ft)
+        fr = np.empty(W, np.int32)
+        sr = np.empty(W, np.bool_)
+        rs = np.empty(W + 1, np.int64)
+        rf = np.empty(W, np.int32)
+        a = np.inf
+        b = -np.inf
         for row in range(t, H, STRIPES):
             yc = ft(row) + half
-            for f in range(n):
-                if row < r0[f] or row >= r1[f]:
-                    continue
-                ok, xl, al, bl, tl, xr, ar, br, tr = row_span(vx, vy, start[f], start[f + 1], yc)
-                if not ok:
-                    continue
-                c0, c1 = col_range(xl, xr, W)
-                for col in range(c0, c1):
-                    if ids[row, col] == 0:
-                        shadow[row, col] = True
-                        shade[row, col] = zero
+            _nearest_polygons(fr, izr, row, yc, vx, vy, start, r0, r1, plane, ft)
+            for col in range(W):
+                sr[col] = False
+            if mode != IDS:
+                n_runs = row_runs(fr, rs, rf)
+                shade_row(mode, rs, rf, n_runs, shr, yc, vx, vy, start, plane, sp, ft)
+                if shadow_mode == SHADOW_POLYGONS:
+                    _shadow_polygons_row(fr, shr, sr, row, yc, poly_id, spoly)
+                elif shadow_mode == SHADOW_RAYS:
+                    _shadow_rays_row(fr, izr, shr, sr, yc, poly_id, K, sp, boxes, ft)
+                a, b = _row_range(rs, rf, n_runs, shr, poly_id, K, a, b)
+            face[row, :] = fr
+            shadow[row, :] = sr
+        lo[t] = a
+        hi[t] = b
+    return lo.min(), hi.max()
 
 
-@njit(cache=CACHE, inline="always")
+@njit(cache=CACHE, inline="always", error_model=ERRORS)
 def _segment_hits_box(px, py, pz, dx, dy, dz, lo, hi, k, t_min, t_max):
     """Slab test: does P + t d, t_min < t < t_max, pass through box k?"""
     t0 = t_min
@@ -291,48 +375,11 @@ def _segment_hits_box(px, py, pz, dx, dy, dz, lo, hi, k, t_min, t_max):
     return True
 
 
-@njit(parallel=PARALLEL, cache=CACHE)
-def shadow_rays(ids, inv_z, shade, shadow, K, eye, light, ray0, ray_u, ray_v, lo, hi, eps, ft):
-    """Exact shadows: a shadow ray from the surface point under every lit pixel (K_c shade > 0
-    in some channel, ``K`` the reflectivity by id) to the light;
-    a pixel whose ray passes through any cube's interior (other than its own, which is convex)
-    gets no direct light.  Cubes shadow the ground and each other."""
-    H, W = ids.shape
-    nb = lo.shape[0]
-    half = ft(0.5)
-    one = ft(1.0)
-    zero = ft(0.0)
-    t_max = one - eps
-    for t in prange(STRIPES):
-        for row in range(t, H, STRIPES):
-            yc = ft(row) + half
-            for col in range(W):
-                pid = ids[row, col]
-                if pid < 0:
-                    continue
-                g = shade[row, col]
-                if not (K[pid, 0] * g > zero or K[pid, 1] * g > zero or K[pid, 2] * g > zero):
-                    continue
-                xc = ft(col) + half
-                z = one / inv_z[row, col]
-                px = eye[0] + z * (ray0[0] + ray_u[0] * xc + ray_v[0] * yc)
-                py = eye[1] + z * (ray0[1] + ray_u[1] * xc + ray_v[1] * yc)
-                pz = eye[2] + z * (ray0[2] + ray_u[2] * xc + ray_v[2] * yc)
-                dx, dy, dz = light[0] - px, light[1] - py, light[2] - pz
-                for k in range(nb):
-                    if k + 1 == pid:
-                        continue
-                    if _segment_hits_box(px, py, pz, dx, dy, dz, lo, hi, k, eps, t_max):
-                        shadow[row, col] = True
-                        shade[row, col] = zero
-                        break
-
-
 #: Pixels of the colour pattern :func:`fill_flat` copies a span from (a span is a few memcpys).
 PATTERN = 64
 
 
-@njit(parallel=PARALLEL, cache=CACHE)
+@njit(parallel=PARALLEL, cache=CACHE, error_model=ERRORS)
 def fill_flat(rgb, vx, vy, start, colors):
     """Flat-colour fill of convex polygons into a C-contiguous (H, W, 3) uint8 image, later
     polygons over earlier ones; the same fill rule as every kernel here.  Coordinates may be
