@@ -28,17 +28,24 @@ def to_levels(face, shadow, vx, vy, start, plane, poly_id, mode, sp, K, i_min, i
     gain = (ft(255.0) - fl) / span if span > zero else zero
     flat = ft(255.0) if i_max > 0.0 else fl
     out = rgb.reshape(-1)
+    shr_t, rs_t, rf_t = _row_buffers(W, ft)
+    lv_t = np.empty((STRIPES, 3 * W), np.uint8)   # a row's levels, in cache until copied out
     for t in prange(STRIPES):
-        shr = np.empty(W, ft)
-        rs = np.empty(W + 1, np.int64)
-        rf = np.empty(W, np.int32)
-        lv = np.empty(3 * W, np.uint8)   # the row's levels, in cache until copied out whole
+        shr, rs, rf, lv = shr_t[t], rs_t[t], rf_t[t], lv_t[t]
         for row in range(t, H, STRIPES):
             n_runs = row_runs(face[row], rs, rf)
             shade_row(mode, rs, rf, n_runs, shr, ft(row) + half, vx, vy, start, plane, sp, ft)
             _levels_row(lv, rs, rf, n_runs, shr, shadow[row], poly_id, K, span > zero, fl, gain,
                         lo, _level(flat), zero)
             out[3 * W * row:3 * W * (row + 1)] = lv
+
+
+@njit(cache=CACHE, error_model=ERRORS)
+def _row_buffers(W, ft):
+    """Each stripe's row buffers for shade_row (shades, run starts, run polygons), allocated
+    once a call rather than once a stripe."""
+    return (np.empty((STRIPES, W), ft), np.empty((STRIPES, W + 1), np.int64),
+            np.empty((STRIPES, W), np.int32))
 
 
 @njit(cache=CACHE, error_model=ERRORS)
@@ -107,10 +114,9 @@ def finish(face, shadow, vx, vy, start, plane, poly_id, mode, sp, K, inv_unit2, 
     H, W = face.shape
     half = ft(0.5)
     zero = ft(0.0)
+    shr_t, rs_t, rf_t = _row_buffers(W, ft)
     for t in prange(STRIPES):
-        shr = np.empty(W, ft)
-        rs = np.empty(W + 1, np.int64)
-        rf = np.empty(W, np.int32)
+        shr, rs, rf = shr_t[t], rs_t[t], rf_t[t]
         for row in range(t, H, STRIPES):
             fr = face[row]
             yc = ft(row) + half

@@ -320,14 +320,21 @@ def rasterize(face, shadow, vx, vy, start, r0, r1, plane, poly_id, mode, sp,
     lo = np.full(STRIPES, np.inf)
     hi = np.full(STRIPES, -np.inf)
     half = ft(0.5)
+    # each stripe's row buffers (allocated once: an allocation a stripe costs more than a
+    # small frame's rows); they stay in cache, and face and shadow rows are copied out whole
+    izr_t = np.empty((STRIPES, W), ft)
+    shr_t = np.empty((STRIPES, W), ft)
+    fr_t = np.empty((STRIPES, W), np.int32)
+    sr_t = np.empty((STRIPES, W), np.bool_)
+    rs_t = np.empty((STRIPES, W + 1), np.int64)
+    rf_t = np.empty((STRIPES, W), np.int32)
     for t in prange(STRIPES):
-        # the row's buffers stay in cache; face and shadow rows are copied out whole
-        izr = np.empty(W, ft)
-        shr = np.empty(W, ft)
-        fr = np.empty(W, np.int32)
-        sr = np.empty(W, np.bool_)
-        rs = np.empty(W + 1, np.int64)
-        rf = np.empty(W, np.int32)
+        izr = izr_t[t]
+        shr = shr_t[t]
+        fr = fr_t[t]
+        sr = sr_t[t]
+        rs = rs_t[t]
+        rf = rf_t[t]
         a = np.inf
         b = -np.inf
         for row in range(t, H, STRIPES):
