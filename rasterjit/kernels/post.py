@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 from numba import njit, prange
+from numba import uint64 as U
 
 from ._config import CACHE, ERRORS, PARALLEL, STRIPES
 from .raster import IDS, depth_row, row_runs, shade_row
@@ -70,11 +71,12 @@ def _levels_run(lv, shr, sr, c0, c1, k0, k1, k2, fl, gain, lo, zero):
     """The levels of columns c0:c1 of a row (one polygon, reflectivity (k0, k1, k2)) into the
     row buffer lv (3 bytes a pixel); shade 0 where sr (shadowed).  A function of its own, so
     its loop is compiled, and vectorised, outside the parallel loop's body."""
-    for c in range(c0, c1):
+    for c in range(U(c0), U(c1)):   # unsigned: no negative-index test (see raster)
         g = zero if sr[c] else shr[c]
-        lv[3 * c] = _level(fl + gain * (k0 * g - lo))
-        lv[3 * c + 1] = _level(fl + gain * (k1 * g - lo))
-        lv[3 * c + 2] = _level(fl + gain * (k2 * g - lo))
+        o = U(3) * c
+        lv[o] = _level(fl + gain * (k0 * g - lo))
+        lv[o + U(1)] = _level(fl + gain * (k1 * g - lo))
+        lv[o + U(2)] = _level(fl + gain * (k2 * g - lo))
 
 
 @njit(cache=CACHE, inline="always", error_model=ERRORS)

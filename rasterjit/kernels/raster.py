@@ -35,6 +35,7 @@ import math
 
 import numpy as np
 from numba import njit, prange
+from numba import uint64 as U
 
 from ._config import CACHE, ERRORS, PARALLEL, STRIPES
 
@@ -86,6 +87,9 @@ def col_range(xl, xr, width):
     return c0, c1
 
 
+# Pixel loops index with unsigned integers (U): Numba turns a negative signed index into one
+# from the end, a test and an add on every access that also keeps the loops from vectorising.
+
 #: Shading modes of :func:`rasterize`, :func:`shade_row` and the post-processing kernels.
 IDS, FLAT, BILINEAR, PERSPECTIVE, EXACT = 0, 1, 2, 3, 4
 #: Shadow modes of :func:`rasterize`.
@@ -111,7 +115,7 @@ def row_runs(fr, rs, rf):
     n = 0
     rs[0] = 0
     rf[0] = f
-    for col in range(1, W):
+    for col in range(U(1), U(W)):
         g = fr[col]
         if g != f:
             n += 1
@@ -160,16 +164,16 @@ def shade_row(mode, rs, rf, n_runs, out, yc, vx, vy, start, plane, sp, ft):
             pass
         elif mode == FLAT:
             v = value[f]
-            for c in range(col, end):
+            for c in range(U(col), U(end)):
                 out[c] = v
         elif mode == EXACT:
             nr = n_dot_r[f]
             if not nr > zero:
-                for c in range(col, end):
+                for c in range(U(col), U(end)):
                     out[c] = zero
             else:
                 A, B = depth_row(plane, f, yc)
-                for c in range(col, end):
+                for c in range(U(col), U(end)):
                     xc = ft(c) + half
                     z = one / (A * xc + B)
                     lx = Lx - (ex + z * (rx0 + ux * xc))
@@ -185,7 +189,7 @@ def shade_row(mode, rs, rf, n_runs, out, yc, vx, vy, start, plane, sp, ft):
             inv_w = one / (xr - xl)
             A, B = depth_row(plane, f, yc)
             ps = pscale[f] if mode == PERSPECTIVE else one
-            for c in range(col, end):
+            for c in range(U(col), U(end)):
                 xc = ft(c) + half
                 t = (xc - xl) * inv_w
                 t = min(max(t, zero), one)
@@ -199,7 +203,7 @@ def _nearest_polygons(fr, izr, row, yc, vx, vy, start, r0, r1, plane, ft):
     (largest 1/z_v; the first one drawn on a tie), -1 where none; izr its 1/z_v (0: none)."""
     W = len(fr)
     half = ft(0.5)
-    for col in range(W):
+    for col in range(U(W)):
         fr[col] = -1
         izr[col] = 0.0
     for f in range(len(r0)):
@@ -210,7 +214,7 @@ def _nearest_polygons(fr, izr, row, yc, vx, vy, start, r0, r1, plane, ft):
             continue
         c0, c1 = col_range(xl, xr, W)
         A, B = depth_row(plane, f, yc)
-        for col in range(c0, c1):
+        for col in range(U(c0), U(c1)):
             iz = A * (ft(col) + half) + B
             if iz > izr[col]:
                 izr[col] = iz
@@ -285,7 +289,7 @@ def _row_range(rs, rf, n_runs, shr, poly_id, K, a, b):
         if f < 0:
             continue
         g_lo = g_hi = shr[rs[k]]   # in shade's precision, as the products must be
-        for c in range(rs[k] + 1, rs[k + 1]):
+        for c in range(U(rs[k] + 1), U(rs[k + 1])):
             g = shr[c]
             g_lo = min(g_lo, g)
             g_hi = max(g_hi, g)
