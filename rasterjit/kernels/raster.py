@@ -279,20 +279,43 @@ def _shadow_rays_row(fr, izr, shr, sr, yc, poly_id, K, sp, boxes, ft):
 
 
 @njit(cache=CACHE, error_model=ERRORS)
+def _min_max(x, c0, c1):
+    """(min, max) of x[c0:c1] (c0 < c1, no NaN), with four independent pairs of running
+    extremes: one pair waits on its compare every element, four keep the pipeline full."""
+    a0 = a1 = a2 = a3 = b0 = b1 = b2 = b3 = x[c0]
+    n4 = U(c0) + (U(c1 - c0) // U(4)) * U(4)
+    for c in range(U(c0), n4, U(4)):
+        g0 = x[c]
+        g1 = x[c + U(1)]
+        g2 = x[c + U(2)]
+        g3 = x[c + U(3)]
+        a0 = g0 if g0 < a0 else a0
+        b0 = g0 if g0 > b0 else b0
+        a1 = g1 if g1 < a1 else a1
+        b1 = g1 if g1 > b1 else b1
+        a2 = g2 if g2 < a2 else a2
+        b2 = g2 if g2 > b2 else b2
+        a3 = g3 if g3 < a3 else a3
+        b3 = g3 if g3 > b3 else b3
+    for c in range(n4, U(c1)):
+        g = x[c]
+        a0 = g if g < a0 else a0
+        b0 = g if g > b0 else b0
+    return min(min(a0, a1), min(a2, a3)), max(max(b0, b1), max(b2, b3))
+
+
+@njit(cache=CACHE, error_model=ERRORS)
 def _row_range(rs, rf, n_runs, shr, poly_id, K, a, b):
     """(a, b) widened to the smallest and largest I_c = K[id, c] shade of the row's surface
     pixels.  A run of one polygon has one K, and K_c >= 0 (validated), so the products'
     extremes over the run are K_c times the run's extreme shades (rounding is monotone): the
-    same values as multiplying every pixel out."""
+    same values as multiplying every pixel out (shades are never NaN: shade_row clamps a
+    light on the surface to I_LIMIT)."""
     for k in range(n_runs):
         f = rf[k]
         if f < 0:
             continue
-        g_lo = g_hi = shr[rs[k]]   # in shade's precision, as the products must be
-        for c in range(U(rs[k] + 1), U(rs[k + 1])):
-            g = shr[c]
-            g_lo = min(g_lo, g)
-            g_hi = max(g_hi, g)
+        g_lo, g_hi = _min_max(shr, rs[k], rs[k + 1])   # in shade's precision, as K_c shade
         pid = poly_id[f]
         for c in range(3):
             v = K[pid, c] * g_lo
