@@ -232,10 +232,12 @@ def test_random_scenes_rasterize_only_front_facing_on_screen_faces(eye, n, data,
     R = rotation(eye)
     for k, c in enumerate(cubes, start=1):
         lo, hi = np.asarray(c.corner), np.asarray(c.far_corner)
+        # a face whose plane passes within rounding of the eye is edge-on: a line, no face
+        edge_on = 1e-9 * float(np.abs(np.r_[eye, lo, hi]).max())
         for axis in range(3):
             for sign in (1, -1):
                 level = hi[axis] if sign > 0 else lo[axis]
-                if sign * (eye[axis] - level) <= 0:
+                if sign * (eye[axis] - level) <= edge_on:
                     continue
                 others = [a for a in range(3) if a != axis]
                 corners = []
