@@ -48,15 +48,15 @@ _STAGE = {"flat": "raster_flat", "bilinear": "raster_gouraud", "perspective": "r
 @dataclass
 class _Pass:
     """One rasterization pass: its per-sample buffers and what the kernels that read them
-    need (the polygons, in the pass's precision, and the shading mode and arrays)."""
+    need (the polygons, in the pass's precision, and the shading mode)."""
 
     face: np.ndarray        # (H, W) int32 polygon index, -1 background
     shadow: np.ndarray      # (H, W) bool
+    shade: np.ndarray       # (H, W) ft diffuse factor of surface pixels (0 in shadow)
     polygons: tuple         # (vx, vy, start, plane)
     poly_id: np.ndarray     # (n,) Frame id of each polygon
     refl: np.ndarray        # (n, 3) reflectivity of each polygon
     mode: int
-    sp: tuple               # kernels.rasterize's shading arrays
     i_range: tuple[float, float]  # (I_min, I_max) over the pass's samples, normalised units
 
     def ids(self) -> np.ndarray:
@@ -172,8 +172,8 @@ def _float_arrays(p: _Pass, K: np.ndarray, unit: float) -> tuple[np.ndarray, np.
     H, W = p.face.shape
     intensity = buffers.empty((H, W, 3), np.float64)
     depth = buffers.empty((H, W), np.float64)
-    kernels.finish(p.face, p.shadow, *p.polygons, p.poly_id, p.mode, p.sp, K, 1.0 / unit ** 2,
-                   unit, intensity, depth, K.dtype.type)
+    kernels.finish(p.face, p.shade, p.polygons[3], p.poly_id, p.mode != kernels.IDS, K,
+                   1.0 / unit ** 2, unit, intensity, depth, K.dtype.type)
     return intensity, depth
 
 
@@ -220,9 +220,10 @@ def _no_surfaces(H: int, W: int, ft) -> _Pass:
     """A pass that rasterizes nothing: background everywhere."""
     none = np.empty(0, dtype=ft)
     return _Pass(face=buffers.full((H, W), -1, np.int32), shadow=buffers.full((H, W), False, np.bool_),
+                 shade=np.empty((0, 0), dtype=ft),
                  polygons=(none, none, np.zeros(1, np.int64), np.empty((0, 3), dtype=ft)),
                  poly_id=np.empty(0, np.int64), refl=np.empty((0, 3)), mode=kernels.IDS,
-                 sp=(none,) * 4 + (np.zeros(3, dtype=ft),) * 5, i_range=(math.inf, -math.inf))
+                 i_range=(math.inf, -math.inf))
 
 
 def _rasterize(scene: Scene, g: geometry.FrameGeometry, shading: str, shadows: str,
@@ -246,11 +247,12 @@ def _rasterize(scene: Scene, g: geometry.FrameGeometry, shading: str, shadows: s
     mode = _MODES[shading] if lit else kernels.IDS
     sp = _shading_arrays(g, f, shading, ft)
     shadow_mode, spoly, boxes = _shadow_arrays(scene, g, f, shadows, ft)
-    # the kernel writes every sample of face and shadow (see rasterjit.kernels.raster)
+    # the kernel writes every sample of face and shadow, and shade where it is read
     p = _Pass(face=buffers.empty((H, W), np.int32), shadow=buffers.empty((H, W), np.bool_),
+              shade=buffers.empty((H, W), ft),
               polygons=_cast(ft, f.vx, f.vy) + (f.start, _cast(ft, f.plane)[0]),
-              poly_id=f.poly_id, refl=f.refl, mode=mode, sp=sp, i_range=(math.inf, -math.inf))
-    lo, hi = kernels.rasterize(p.face, p.shadow, *p.polygons[:3], f.r0, f.r1, p.polygons[3],
+              poly_id=f.poly_id, refl=f.refl, mode=mode, i_range=(math.inf, -math.inf))
+    lo, hi = kernels.rasterize(p.face, p.shadow, p.shade, *p.polygons[:3], f.r0, f.r1, p.polygons[3],
                                f.poly_id, mode, sp, shadow_mode, spoly, boxes, K, ft)
     p.i_range = (float(lo), float(hi))
     stages.append(_STAGE[shading] if lit else "raster_ids")
@@ -276,7 +278,6 @@ def _post(scene: Scene, g: geometry.FrameGeometry, p: _Pass, rgb: np.ndarray,
     if not lo <= hi:  # surfaces were set up but none covers a sample
         rgb.fill(0)
         return (math.nan, math.nan)
-    kernels.to_levels(p.face, p.shadow, *p.polygons, p.poly_id, p.mode, p.sp, K, lo, hi,
-                      float(scene.screen.floor), rgb, ft)
+    kernels.to_levels(p.face, p.shade, p.poly_id, K, lo, hi, float(scene.screen.floor), rgb, ft)
     stages.append("post")
     return (lo / g.unit ** 2, hi / g.unit ** 2)

@@ -7,7 +7,7 @@ from PIL import Image
 
 import rasterjit as rj
 from rasterjit.frame import rgb_to_rgb565
-from rasterjit.kernels import FLAT, to_levels
+from rasterjit.kernels import to_levels
 
 from helpers import run_cli
 
@@ -100,17 +100,12 @@ def test_rgb565_packs_5_6_5_bits():
 
 
 def _uniform_levels(value: float, ft) -> np.ndarray:
-    """to_levels of a 4 x 5 frame covered by one flat-shaded polygon (K = 1) whose range is
-    the single value it has."""
+    """to_levels of a 4 x 5 frame covered by one polygon (K = 1) of diffuse factor `value`
+    whose range is that single value."""
     face = np.zeros((4, 5), dtype=np.int32)
-    shadow = np.zeros((4, 5), dtype=np.bool_)
     rgb = np.zeros((4, 5, 3), dtype=np.uint8)
-    square = np.array([0.0, 5.0, 5.0, 0.0], ft), np.array([0.0, 0.0, 4.0, 4.0], ft)
-    plane = np.array([[0.0, 0.0, 1.0]], ft)
-    none = np.empty(0, ft)
-    sp = (none, none, np.array([value], ft)) + (np.zeros(3, ft),) * 6
-    to_levels(face, shadow, *square, np.array([0, 4]), plane, np.array([0]), FLAT, sp,
-              np.ones((1, 3), ft), value, value, 20.0, rgb, ft)
+    to_levels(face, np.full((4, 5), value, ft), np.array([0]), np.ones((1, 3), ft), value, value,
+              20.0, rgb, ft)
     return rgb
 
 

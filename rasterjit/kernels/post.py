@@ -9,48 +9,38 @@ from numba import njit, prange
 from numba import uint64 as U
 
 from ._config import CACHE, ERRORS, PARALLEL, STRIPES
-from .raster import IDS, depth_row, row_runs, shade_row
+from .raster import depth_row, row_runs
 
 
 @njit(parallel=PARALLEL, cache=CACHE, error_model=ERRORS)
-def to_levels(face, shadow, vx, vy, start, plane, poly_id, mode, sp, K, i_min, i_max, floor,
-              rgb, ft):
+def to_levels(face, shade, poly_id, K, i_min, i_max, floor, rgb, ft):
     """L = floor + (255 - floor)(I - I_min)/(I_max - I_min), rounded, with I_c = K[id, c] shade
-    on surface pixels, in precision ft; background pixels (face < 0) black.  The shades are
-    recomputed from ``face`` by :func:`rasterjit.kernels.raster.shade_row` (0 where
-    ``shadow``), the values :func:`rasterjit.kernels.raster.rasterize` found the range of.
-    A uniform frame (I_max = I_min) is at 255 when lit and at the floor when dark."""
+    on surface pixels, in precision ft; background pixels (face < 0) black.  ``face`` and
+    ``shade`` are rasterize's: the visible polygon and the diffuse factor (0 in shadow) of
+    every pixel.  A uniform frame (I_max = I_min) is at 255 when lit and at the floor when
+    dark."""
     H, W = face.shape
     zero = ft(0.0)
-    half = ft(0.5)
     lo = ft(i_min)
     span = ft(i_max) - lo
     fl = ft(floor)
     gain = (ft(255.0) - fl) / span if span > zero else zero
-    flat = ft(255.0) if i_max > 0.0 else fl
+    flat = _level(ft(255.0) if i_max > 0.0 else fl)
     out = rgb.reshape(-1)
-    shr_t, rs_t, rf_t = _row_buffers(W, ft)
+    rs_t = np.empty((STRIPES, W + 1), np.int64)
+    rf_t = np.empty((STRIPES, W), np.int32)
     lv_t = np.empty((STRIPES, 3 * W), np.uint8)   # a row's levels, in cache until copied out
     for t in prange(STRIPES):
-        shr, rs, rf, lv = shr_t[t], rs_t[t], rf_t[t], lv_t[t]
+        rs, rf, lv = rs_t[t], rf_t[t], lv_t[t]
         for row in range(t, H, STRIPES):
             n_runs = row_runs(face[row], rs, rf)
-            shade_row(mode, rs, rf, n_runs, shr, ft(row) + half, vx, vy, start, plane, sp, ft)
-            _levels_row(lv, rs, rf, n_runs, shr, shadow[row], poly_id, K, span > zero, fl, gain,
-                        lo, _level(flat), zero)
+            _levels_row(lv, rs, rf, n_runs, shade[row], poly_id, K, span > zero, fl, gain, lo,
+                        flat)
             out[3 * W * row:3 * W * (row + 1)] = lv
 
 
 @njit(cache=CACHE, error_model=ERRORS)
-def _row_buffers(W, ft):
-    """Each stripe's row buffers for shade_row (shades, run starts, run polygons), allocated
-    once a call rather than once a stripe."""
-    return (np.empty((STRIPES, W), ft), np.empty((STRIPES, W + 1), np.int64),
-            np.empty((STRIPES, W), np.int32))
-
-
-@njit(cache=CACHE, error_model=ERRORS)
-def _levels_row(lv, rs, rf, n_runs, shr, sr, poly_id, K, graded, fl, gain, lo, flat, zero):
+def _levels_row(lv, rs, rf, n_runs, shr, poly_id, K, graded, fl, gain, lo, flat):
     """One row's levels into lv (3 bytes a pixel), run by run: black on background, flat
     where the frame is uniform (not graded), else fl + gain (K_c shade - lo) rounded."""
     for k in range(n_runs):
@@ -61,18 +51,17 @@ def _levels_row(lv, rs, rf, n_runs, shr, sr, poly_id, K, graded, fl, gain, lo, f
             lv[3 * c0:3 * c1] = 0
         elif graded:
             pid = poly_id[f]
-            _levels_run(lv, shr, sr, c0, c1, K[pid, 0], K[pid, 1], K[pid, 2], fl, gain, lo, zero)
+            _levels_run(lv, shr, c0, c1, K[pid, 0], K[pid, 1], K[pid, 2], fl, gain, lo)
         else:
             lv[3 * c0:3 * c1] = flat
 
 
 @njit(cache=CACHE, error_model=ERRORS)
-def _levels_run(lv, shr, sr, c0, c1, k0, k1, k2, fl, gain, lo, zero):
+def _levels_run(lv, shr, c0, c1, k0, k1, k2, fl, gain, lo):
     """The levels of columns c0:c1 of a row (one polygon, reflectivity (k0, k1, k2)) into the
-    row buffer lv (3 bytes a pixel); shade 0 where sr (shadowed).  A function of its own, so
-    its loop is compiled, and vectorised, outside the parallel loop's body."""
+    row buffer lv (3 bytes a pixel)."""
     for c in range(U(c0), U(c1)):   # unsigned: no negative-index test (see raster)
-        g = zero if sr[c] else shr[c]
+        g = shr[c]
         o = U(3) * c
         lv[o] = _level(fl + gain * (k0 * g - lo))
         lv[o + U(1)] = _level(fl + gain * (k1 * g - lo))
@@ -107,25 +96,18 @@ def resolve(samples, n, rgb):
 
 
 @njit(parallel=PARALLEL, cache=CACHE, error_model=ERRORS)
-def finish(face, shadow, vx, vy, start, plane, poly_id, mode, sp, K, inv_unit2, unit,
-           out_intensity, out_depth, ft):
-    """The Frame's float arrays from a pass's ``face`` buffer, in one pass: the raw diffuse value I_c = K[id, c] shade (in ft) /
-    unit^2 in float64 world units (shade recomputed by shade_row, 0 where ``shadow``; 0 on
-    surfaces in mode IDS, NaN on background) and the depth z_v = unit / (1/z_v) (inf on
-    background)."""
+def finish(face, shade, plane, poly_id, lit, K, inv_unit2, unit, out_intensity, out_depth, ft):
+    """The Frame's float arrays from a pass's buffers, in one pass: the raw diffuse value
+    I_c = K[id, c] shade (in ft) / unit^2 in float64 world units (0 on surfaces without a
+    light, NaN on background) and the depth z_v = unit / (1/z_v), 1/z_v from the visible
+    polygon's plane as rasterize computed it (inf on background)."""
     H, W = face.shape
     half = ft(0.5)
-    zero = ft(0.0)
-    shr_t, rs_t, rf_t = _row_buffers(W, ft)
     for t in prange(STRIPES):
-        shr, rs, rf = shr_t[t], rs_t[t], rf_t[t]
         for row in range(t, H, STRIPES):
-            fr = face[row]
             yc = ft(row) + half
-            n_runs = row_runs(fr, rs, rf)
-            shade_row(mode, rs, rf, n_runs, shr, yc, vx, vy, start, plane, sp, ft)
             for col in range(W):
-                f = fr[col]
+                f = face[row, col]
                 if f < 0:
                     out_depth[row, col] = np.inf
                     for c in range(3):
@@ -134,10 +116,9 @@ def finish(face, shadow, vx, vy, start, plane, poly_id, mode, sp, K, inv_unit2, 
                 pid = poly_id[f]
                 A, B = depth_row(plane, f, yc)
                 out_depth[row, col] = unit / np.float64(A * (ft(col) + half) + B)
-                g = zero if shadow[row, col] else shr[col]
                 for c in range(3):
-                    out_intensity[row, col, c] = (np.float64(K[pid, c] * g) * inv_unit2
-                                                  if mode != IDS else 0.0)
+                    out_intensity[row, col, c] = (np.float64(K[pid, c] * shade[row, col]) * inv_unit2
+                                                  if lit else 0.0)
 
 
 @njit(parallel=PARALLEL, cache=CACHE, error_model=ERRORS)

@@ -14,15 +14,14 @@ row range ``r0[f]:r1[f]`` it may cover (precomputed by the host and clipped to t
 Depth is 1/z_v, affine on the screen: ``plane[f] = (A, B, C)`` with 1/z = A u + B v + C;
 larger is nearer.
 
-A visibility buffer, row by row: :func:`rasterize` keeps each row's depth and shade in row
-buffers (in cache) and writes only the index of the visible polygon (``face``, 4 bytes a
-pixel) and the shadow mask; it shades the row's visible pixels once, after the depth test,
-fills the row's shadows and widens the frame's intensity range.  The post-processing
-kernels recompute the shades of a row from ``face`` with the same :func:`shade_row`, bit for
-bit, rather than read 8 bytes a pixel back from memory.  Every row is written whole from its
-row buffer (byte stores straight to memory that is not in cache wait on every cache line),
-so the buffers may come uninitialised.  Rows are independent, so the kernels run rows in
-parallel (prange) without races; the per-row work is in plain functions of their own.
+Row by row, in cache: :func:`rasterize` keeps each row's depth and shade in row buffers and
+writes out only the index of the visible polygon (``face``, 4 bytes a pixel), the shadow
+mask and the shades of the surface pixels; it shades the row's visible pixels once, after
+the depth test, fills the row's shadows and widens the frame's intensity range, so no pass
+reads the frame back for them.  Every row is written from its row buffer whole (byte
+stores straight to memory that is not in cache wait on every cache line), so the buffers
+may come uninitialised.  Rows are independent, so the kernels run rows in parallel
+(prange) without races; the per-row work is in plain functions of their own.
 
 Shading: ``shade`` = cos(phi)/|r|^2 of seed eq. 3 (normalised units), one value a pixel; the
 colour channels I_c = K_c shade come from the reflectivity of the pixel's object
@@ -327,22 +326,31 @@ def _row_range(rs, rf, n_runs, shr, poly_id, K, a, b):
     return a, b
 
 
+@njit(cache=CACHE, error_model=ERRORS)
+def _store_surface(out, shr, rs, rf, n_runs):
+    """Copy the surface runs of a row buffer out (background runs are never read back)."""
+    for k in range(n_runs):
+        if rf[k] >= 0:
+            out[rs[k]:rs[k + 1]] = shr[rs[k]:rs[k + 1]]
+
+
 @njit(parallel=PARALLEL, cache=CACHE, error_model=ERRORS)
-def rasterize(face, shadow, vx, vy, start, r0, r1, plane, poly_id, mode, sp,
+def rasterize(face, shadow, shade, vx, vy, start, r0, r1, plane, poly_id, mode, sp,
               shadow_mode, spoly, boxes, K, ft):
     """Visibility, diffuse shading, shadows and the frame's intensity range in one pass over
     the rows (each row's depth and shade stay in a row buffer, in cache, and never go to
     memory).
 
     Writes ``face`` (H, W): the index of the polygon visible at each pixel centre (-1:
-    background), and ``shadow`` (H, W): pixels in a cube's shadow.  mode is IDS (visibility
+    background), ``shadow`` (H, W): pixels in a cube's shadow, and ``shade`` (H, W): the
+    diffuse factor of every surface pixel, 0 in shadow (background pixels, and every pixel
+    in mode IDS, are not written).  mode is IDS (visibility
     only) or a shading mode of :func:`shade_row` (``sp`` its arrays); shadow_mode
     SHADOW_POLYGONS fills the shadow polygons ``spoly`` = (vx, vy, start, r0, r1) on the
     ground, SHADOW_RAYS casts a ray a lit pixel against the cubes ``boxes`` = (lo, hi, eps).
     Returns (I_min, I_max) of I_c = K[id, c] shade over every channel of every surface pixel
     (``K`` the reflectivity by id; products in precision ft); (inf, -inf) in mode IDS or
-    when no surface covers a pixel centre.  Post-processing recomputes the shades from
-    ``face`` with :func:`shade_row`, bit for bit."""
+    when no surface covers a pixel centre."""
     H, W = face.shape
     lo = np.full(STRIPES, np.inf)
     hi = np.full(STRIPES, -np.inf)
@@ -377,6 +385,7 @@ def rasterize(face, shadow, vx, vy, start, r0, r1, plane, poly_id, mode, sp,
                 elif shadow_mode == SHADOW_RAYS:
                     _shadow_rays_row(fr, izr, shr, sr, yc, poly_id, K, sp, boxes, ft)
                 a, b = _row_range(rs, rf, n_runs, shr, poly_id, K, a, b)
+                _store_surface(shade[row], shr, rs, rf, n_runs)
             face[row, :] = fr
             shadow[row, :] = sr
         lo[t] = a
