@@ -50,7 +50,7 @@ class _Pass:
     """One rasterization pass: its per-sample buffers and what the kernels that read them
     need (the polygons, in the pass's precision, and the shading mode)."""
 
-    face: np.ndarray        # (H, W) int32 polygon index, -1 background
+    face: np.ndarray        # (H, W) int16 (or int32) polygon index, -1 background
     shadow: np.ndarray      # (H, W) bool
     shade: np.ndarray       # (H, W) ft diffuse factor of surface pixels (0 in shadow)
     polygons: tuple         # (vx, vy, start, plane)
@@ -226,6 +226,12 @@ def _no_surfaces(H: int, W: int, ft) -> _Pass:
                  i_range=(math.inf, -math.inf))
 
 
+def _index_type(n: int):
+    """The narrowest type for polygon indices 0..n-1 and -1: the index buffer is read and
+    written once a pixel each, so 2 bytes a pixel instead of 4 is memory not moved."""
+    return np.int16 if n <= np.iinfo(np.int16).max else np.int32
+
+
 def _rasterize(scene: Scene, g: geometry.FrameGeometry, shading: str, shadows: str,
                K: np.ndarray, ft, stages: list[str]) -> _Pass:
     """Visibility, diffuse shading and shadows of every sample, and the intensity range, in
@@ -248,7 +254,7 @@ def _rasterize(scene: Scene, g: geometry.FrameGeometry, shading: str, shadows: s
     sp = _shading_arrays(g, f, shading, ft)
     shadow_mode, spoly, boxes = _shadow_arrays(scene, g, f, shadows, ft)
     # the kernel writes every sample of face and shadow, and shade where it is read
-    p = _Pass(face=buffers.empty((H, W), np.int32), shadow=buffers.empty((H, W), np.bool_),
+    p = _Pass(face=buffers.empty((H, W), _index_type(len(f))), shadow=buffers.empty((H, W), np.bool_),
               shade=buffers.empty((H, W), ft),
               polygons=_cast(ft, f.vx, f.vy) + (f.start, _cast(ft, f.plane)[0]),
               poly_id=f.poly_id, refl=f.refl, mode=mode, i_range=(math.inf, -math.inf))

@@ -1,5 +1,6 @@
 """Rasterization: the fill rule's watertightness, depth order, culling, near-plane clipping."""
 import dataclasses
+import importlib
 
 import numpy as np
 import pytest
@@ -262,3 +263,23 @@ def test_batched_rectangle_clip_equals_one_polygon_at_a_time():
         ref, _ = pl.clip_polygon_rect(p, np.empty((len(p), 0)), box)
         assert got_counts[i] == len(ref)
         assert np.array_equal(got[i, :got_counts[i]], ref)   # bit for bit
+
+
+def test_polygon_index_type_is_as_narrow_as_the_polygon_count_allows():
+    render_mod = importlib.import_module("rasterjit.render")
+    assert render_mod._index_type(1) is np.int16
+    assert render_mod._index_type(32767) is np.int16      # indices 0..32766 and -1
+    assert render_mod._index_type(32768) is np.int32
+
+
+@pytest.mark.parametrize("shading", ["flat", "bilinear", "exact"])
+def test_a_wide_polygon_index_gives_the_same_frame(monkeypatch, shading):
+    """Scenes with more than 32767 polygons use int32 indices: the same kernels on the same
+    scene give the same frame whichever index type they get."""
+    render_mod = importlib.import_module("rasterjit.render")
+    s = rj.demo_scene()
+    narrow = rj.render(s, shading, shadows="exact")
+    monkeypatch.setattr(render_mod, "_index_type", lambda n: np.int32)
+    wide = rj.render(s, shading, shadows="exact")
+    for name in ("rgb", "ids", "shadow", "intensity", "depth"):
+        np.testing.assert_array_equal(getattr(narrow, name), getattr(wide, name), err_msg=name)

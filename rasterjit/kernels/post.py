@@ -28,7 +28,7 @@ def to_levels(face, shade, poly_id, K, i_min, i_max, floor, rgb, ft):
     flat = _level(ft(255.0) if i_max > 0.0 else fl)
     out = rgb.reshape(-1)
     rs_t = np.empty((STRIPES, W + 1), np.int64)
-    rf_t = np.empty((STRIPES, W), np.int32)
+    rf_t = np.empty((STRIPES, W), face.dtype)
     lv_t = np.empty((STRIPES, 3 * W), np.uint8)   # a row's levels, in cache until copied out
     for t in prange(STRIPES):
         rs, rf, lv = rs_t[t], rf_t[t], lv_t[t]

@@ -359,10 +359,10 @@ def rasterize(face, shadow, shade, vx, vy, start, r0, r1, plane, poly_id, mode, 
     # small frame's rows); they stay in cache, and face and shadow rows are copied out whole
     izr_t = np.empty((STRIPES, W), ft)
     shr_t = np.empty((STRIPES, W), ft)
-    fr_t = np.empty((STRIPES, W), np.int32)
+    fr_t = np.empty((STRIPES, W), face.dtype)
     sr_t = np.empty((STRIPES, W), np.bool_)
     rs_t = np.empty((STRIPES, W + 1), np.int64)
-    rf_t = np.empty((STRIPES, W), np.int32)
+    rf_t = np.empty((STRIPES, W), face.dtype)
     for t in prange(STRIPES):
         izr = izr_t[t]
         shr = shr_t[t]
