@@ -142,3 +142,25 @@ def test_render_cli_with_size_and_shading(tmp_path, demo):
     assert np.asarray(Image.open(out)).shape == (48, 64, 3)
     r = run_cli("render", str(scene), "-o", str(tmp_path / "no" / "dir.png"))
     assert r.returncode == 1 and "cannot write" in r.stderr and "Traceback" not in r.stderr
+
+
+@pytest.mark.parametrize("K", [(0.6, 0.6, 0.6), (0.8, 0.0, 0.0), (0.0, 0.7, 0.0), (0.0, 0.0, 0.9),
+                               (0.0, 0.7, 0.1), (0.0, 0.0, 0.0), (1.0, 1.0, 1.0)])
+@pytest.mark.parametrize("ft", [np.float32, np.float64])
+def test_levels_follow_the_seed_formula_for_every_reflectivity(K, ft):
+    """to_levels' grey and single-primary fast paths give the levels of the seed's formula
+    L = floor + (255 - floor)(K_c shade - I_min)/(I_max - I_min), rounded half up."""
+    rng = np.random.default_rng(7)
+    H, W = 6, 37
+    face = np.where(rng.random((H, W)) < 0.2, -1, 0).astype(np.int16)
+    shade = rng.random((H, W)).astype(ft) * ft(3e-5)
+    shade[rng.random((H, W)) < 0.1] = 0.0
+    Kf = np.array([K, (0.3, 0.2, 0.1)], ft)
+    lo, hi = 0.0, 3.1e-5
+    rgb = np.full((H, W, 3), 7, np.uint8)
+    to_levels(face, shade, np.array([0]), Kf, lo, hi, 20.0, rgb, ft)
+    gain = (ft(255.0) - ft(20.0)) / (ft(hi) - ft(lo))
+    expect = np.floor(ft(20.0) + gain * (Kf[0][None, None, :] * shade[..., None] - ft(lo)) + ft(0.5))
+    expect = np.clip(expect, 0, 255).astype(np.uint8)
+    expect[face < 0] = 0
+    np.testing.assert_array_equal(rgb, expect)

@@ -59,13 +59,40 @@ def _levels_row(lv, rs, rf, n_runs, shr, poly_id, K, graded, fl, gain, lo, flat)
 @njit(cache=CACHE, error_model=ERRORS)
 def _levels_run(lv, shr, c0, c1, k0, k1, k2, fl, gain, lo):
     """The levels of columns c0:c1 of a row (one polygon, reflectivity (k0, k1, k2)) into the
-    row buffer lv (3 bytes a pixel)."""
-    for c in range(U(c0), U(c1)):   # unsigned: no negative-index test (see raster)
-        g = shr[c]
-        o = U(3) * c
-        lv[o] = _level(fl + gain * (k0 * g - lo))
-        lv[o + U(1)] = _level(fl + gain * (k1 * g - lo))
-        lv[o + U(2)] = _level(fl + gain * (k2 * g - lo))
+    row buffer lv (3 bytes a pixel).  A grey surface (k0 = k1 = k2) has one level a pixel for
+    all three primaries, and a primary that reflects nothing (k = 0: K_c shade = 0, shades
+    being finite) one level for the whole run, so most surfaces compute one level a pixel."""
+    zero = fl - fl   # 0 in the precision of the arithmetic
+    if k0 == k1 and k1 == k2:
+        for c in range(U(c0), U(c1)):   # unsigned: no negative-index test (see raster)
+            L = _level(fl + gain * (k0 * shr[c] - lo))
+            o = U(3) * c
+            lv[o] = L
+            lv[o + U(1)] = L
+            lv[o + U(2)] = L
+        return
+    dark = _level(fl + gain * (zero - lo))
+    if k1 == 0.0 and k2 == 0.0:
+        _one_primary(lv, shr, c0, c1, k0, U(0), dark, fl, gain, lo)
+    elif k0 == 0.0 and k2 == 0.0:
+        _one_primary(lv, shr, c0, c1, k1, U(1), dark, fl, gain, lo)
+    elif k0 == 0.0 and k1 == 0.0:
+        _one_primary(lv, shr, c0, c1, k2, U(2), dark, fl, gain, lo)
+    else:
+        for c in range(U(c0), U(c1)):
+            g = shr[c]
+            o = U(3) * c
+            lv[o] = _level(fl + gain * (k0 * g - lo))
+            lv[o + U(1)] = _level(fl + gain * (k1 * g - lo))
+            lv[o + U(2)] = _level(fl + gain * (k2 * g - lo))
+
+
+@njit(cache=CACHE, inline="always", error_model=ERRORS)
+def _one_primary(lv, shr, c0, c1, k, p, dark, fl, gain, lo):
+    """Levels of a run whose reflectivity is k in primary p and 0 in the others (at `dark`)."""
+    lv[3 * c0:3 * c1] = dark
+    for c in range(U(c0), U(c1)):
+        lv[U(3) * c + p] = _level(fl + gain * (k * shr[c] - lo))
 
 
 @njit(cache=CACHE, inline="always", error_model=ERRORS)
