@@ -234,6 +234,8 @@ def clip_polygons_rect(pts: np.ndarray, counts: np.ndarray, box) -> tuple[np.nda
         nxt = np.where(i + 1 < counts[:, None], i + 1, 0)
         q = np.take_along_axis(pts, nxt[..., None], axis=1)
         d = (bound - pts[..., axis]) if keep_below else (pts[..., axis] - bound)
+        if np.all((d >= 0.0) | ~valid):   # every vertex inside this bound: nothing to cut
+            continue
         dq = np.take_along_axis(d, nxt, axis=1)
         keep, cross = valid & (d >= 0.0), valid & ((d >= 0.0) != (dq >= 0.0))
         # the crossing from the endpoints in canonical (x, then y) order
