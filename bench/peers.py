@@ -395,7 +395,7 @@ def parallel_case(scene: Any, threads: int) -> Case:
     return Case(f"parallel_{w}x{h}", f"parallel speed-up, {w}x{h} exact", out)
 
 
-def stage_profile(scene: Any, threads: int, n: int = 10) -> dict[str, float]:
+def stage_profile(scene: Any, threads: int, n: int = 30, warm: int = 5) -> dict[str, float]:
     """Median seconds per call of each ``rasterjit.kernels`` function and of
     ``rasterjit.geometry.build`` inside ``render(scene, "exact")``; ``"rest"`` is the other
     host-side work (allocation, numpy passes, Python).  Empty when render is unavailable."""
@@ -428,7 +428,8 @@ def stage_profile(scene: Any, threads: int, n: int = 10) -> dict[str, float]:
     frames: list[dict[str, float]] = []
     try:
         _set_threads(threads)
-        render(scene, shading="exact")
+        for _ in range(warm):
+            render(scene, shading="exact")
         for _ in range(n):
             acc.clear()
             t0 = time.perf_counter()
@@ -780,7 +781,7 @@ def report_markdown(res: dict[str, Any], cases: dict[str, list[Case]]) -> str:
     prof = res.get("profile") or {}
     if prof:
         stages = sorted({k for p in prof.values() for k in p} - {"total", "rest", "load"})
-        parts += ["", "## Where ours' time goes (render(exact), per frame, medians of 10 frames)", "",
+        parts += ["", "## Where ours' time goes (render(exact), per frame, medians of 30 frames after 5 warm-up frames)", "",
                   _table(["frame"] + stages + ["rest (host numpy/Python)", "total", "load"],
                          [[name] + [_fmt_t(p.get(k)) if k in p else "-" for k in stages]
                           + [_fmt_t(p.get("rest")), _fmt_t(p.get("total")),

@@ -1,8 +1,9 @@
 """Frame-sized buffers that are reused once nothing references them any more.
 
-A 1920 x 1080 frame needs ~50 MB of fresh buffers (ids, 1/z, shade, shadow mask, rgb).
-Fresh memory of that size comes from the operating system as zeroed pages, and zeroing them
-cost more than the kernels that fill them (6 ms of a 17 ms frame here).  :func:`empty`
+A 1920 x 1080 frame needs ~30 MB of fresh buffers (polygon index, shade, shadow mask, rgb,
+and the Frame's arrays when read).  Fresh memory of that size comes from the operating
+system as zeroed pages, and zeroing them cost more than the kernels that fill them (6 ms
+of a 17 ms frame, when it was 50 MB).  :func:`empty`
 hands out an array that an earlier frame used when that array is referenced by nothing but
 the pool: no Frame, no view, no memoryview, no image built on it (every numpy view and
 buffer export holds a reference to the array that owns the memory, so CPython's reference

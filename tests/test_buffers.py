@@ -12,7 +12,8 @@ def _address(a: np.ndarray) -> int:
 
 
 def _big_scene():
-    return rasterjit.demo_scene().with_size(640, 480)
+    """A frame whose rgb and ids are above buffers.MIN_BYTES (pooled, not left to malloc)."""
+    return rasterjit.demo_scene().with_size(1280, 720)
 
 
 def test_a_kept_frame_is_never_overwritten_by_later_renders():
@@ -24,7 +25,7 @@ def test_a_kept_frame_is_never_overwritten_by_later_renders():
     ids_only = rasterjit.render(scene, "exact").ids
     for shading in ("flat", "bilinear", "exact"):
         for _ in range(3):
-            other = rasterjit.render(scene.with_size(640, 480), shading)
+            other = rasterjit.render(scene, shading)
             other.intensity   # the lazy arrays too
             del other
             gc.collect()
