@@ -97,7 +97,7 @@ def _prepare(rgb, x0, y0, x1, y1, margin):
     return finite and lo <= hi, a0, b0, a1, b1, nm, x_major, lo, hi, m
 
 
-@njit(parallel=PARALLEL, cache=CACHE)
+@njit(cache=CACHE)
 def _prepare_all(rgb, x0, y0, x1, y1, margin):
     """:func:`_prepare` of every segment: ``kind[i]`` (0 off the screen, 1 x-major,
     2 y-major) and ``seg[i] = (a0, b0, a1, nm, lo, hi, m)``."""

@@ -9,7 +9,7 @@ from numba import njit, prange
 from numba import uint64 as U
 
 from ._config import CACHE, ERRORS, PARALLEL, STRIPES
-from .raster import depth_row, row_runs
+from .raster import copy_into, depth_row, row_runs
 
 
 @njit(parallel=PARALLEL, cache=CACHE, error_model=ERRORS)
@@ -36,7 +36,7 @@ def to_levels(face, shade, poly_id, K, i_min, i_max, floor, rgb, ft):
             n_runs = row_runs(face[row], rs, rf)
             _levels_row(lv, rs, rf, n_runs, shade[row], poly_id, K, span > zero, fl, gain, lo,
                         flat)
-            out[3 * W * row:3 * W * (row + 1)] = lv
+            copy_into(out, 3 * W * row, lv, 0, 3 * W)
 
 
 @njit(cache=CACHE, error_model=ERRORS)

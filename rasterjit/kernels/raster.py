@@ -327,11 +327,22 @@ def _row_range(rs, rf, n_runs, shr, poly_id, K, a, b):
 
 
 @njit(cache=CACHE, error_model=ERRORS)
+def copy_into(dst, d0, src, s0, n):
+    """dst[d0:d0 + n] = src[s0:s0 + n] as a loop: a slice-to-slice assignment compiles Numba's
+    shape-mismatch error path (string formatting, ~2 s of a cold start), and the loop is as
+    fast (unsigned indices: see above)."""
+    d = U(d0)
+    s = U(s0)
+    for i in range(U(n)):
+        dst[d + i] = src[s + i]
+
+
+@njit(cache=CACHE, error_model=ERRORS)
 def _store_surface(out, shr, rs, rf, n_runs):
     """Copy the surface runs of a row buffer out (background runs are never read back)."""
     for k in range(n_runs):
         if rf[k] >= 0:
-            out[rs[k]:rs[k + 1]] = shr[rs[k]:rs[k + 1]]
+            copy_into(out, rs[k], shr, rs[k], rs[k + 1] - rs[k])
 
 
 @njit(parallel=PARALLEL, cache=CACHE, error_model=ERRORS)
@@ -386,11 +397,16 @@ def rasterize(face, shadow, shade, vx, vy, start, r0, r1, plane, poly_id, mode, 
                     _shadow_rays_row(fr, izr, shr, sr, yc, poly_id, K, sp, boxes, ft)
                 a, b = _row_range(rs, rf, n_runs, shr, poly_id, K, a, b)
                 _store_surface(shade[row], shr, rs, rf, n_runs)
-            face[row, :] = fr
-            shadow[row, :] = sr
+            copy_into(face[row], 0, fr, 0, W)
+            copy_into(shadow[row], 0, sr, 0, W)
         lo[t] = a
         hi[t] = b
-    return lo.min(), hi.max()
+    a = np.inf
+    b = -np.inf
+    for t in range(STRIPES):   # a loop: np.min would compile its own kernel (~0.4 s cold)
+        a = min(a, lo[t])
+        b = max(b, hi[t])
+    return a, b
 
 
 @njit(cache=CACHE, inline="always", error_model=ERRORS)
