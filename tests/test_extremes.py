@@ -272,8 +272,25 @@ def test_random_scenes_are_scale_invariant_in_float64(s, e10, e2, shading, shado
     for k in (10.0 ** e10, 2.0 ** e2):
         f = rj.render(scaled(s, k), shading, shadows=shadows)
         np.testing.assert_array_equal(f.ids, ref.ids)
-        np.testing.assert_array_equal(f.rgb, ref.rgb)
+        if k == 2.0 ** e2:   # division by a power of two is exact: the same picture bit for bit
+            np.testing.assert_array_equal(f.rgb, ref.rgb)
+        else:                # the same but where a level is a rounding tie, which may go either way
+            assert_differs_only_at_ties(f, ref, s.screen.floor)
         np.testing.assert_allclose(f.intensity[surf] * k * k, ref.intensity[surf], rtol=1e-9, atol=0)
+
+
+def assert_differs_only_at_ties(f: rj.Frame, ref: rj.Frame, floor: float) -> None:
+    """rgb equal to ref's except by one level where ref's exact level (before rounding) is
+    within rounding of a half: there the arithmetic of a scaled scene may round either way."""
+    diff = np.abs(f.rgb.astype(int) - ref.rgb)
+    assert diff.max() <= 1, f"up to {diff.max()} levels apart"
+    lo, hi = ref.intensity_range
+    where = np.nonzero(diff)
+    ids = ref.ids[where[:2]]
+    assert (ids >= 0).all(), "a background or line pixel differs"
+    exact = floor + (255.0 - floor) * (ref.intensity[where] - lo) / (hi - lo)
+    off = np.abs(exact - np.floor(exact) - 0.5)
+    assert (off < 1e-6).all(), f"levels differ away from a tie: exact levels {exact[off >= 1e-6][:5]}"
 
 
 # ---------------------------------------------------------------------------
