@@ -329,9 +329,11 @@ def scene_at(scene: Any, width: int, height: int, s160: float) -> Any:
     return dataclasses.replace(s, screen=dataclasses.replace(s.screen, scale=s160 * width / 160))
 
 
-def grid_scene(n: int, base: Any | None = None) -> Any:
-    """The demo scene with ``n`` cubes in a square grid over the ground (no axes, no rays)."""
-    base = base if base is not None else rasterjit.demo_scene()
+def grid_scene(n: int, base: Any | None = None, rj: Any | None = None) -> Any:
+    """The demo scene with ``n`` cubes in a square grid over the ground (no axes, no rays);
+    ``rj``: the rasterjit package to build it with (default the one imported here)."""
+    rj = rj if rj is not None else rasterjit
+    base = base if base is not None else rj.demo_scene()
     g = base.ground
     m = math.ceil(math.sqrt(n))
     pitch = g.size / m
@@ -342,7 +344,7 @@ def grid_scene(n: int, base: Any | None = None) -> Any:
         x = g.center[0] - g.size / 2 + (c + 0.5) * pitch - side / 2
         y = g.center[1] - g.size / 2 + (r + 0.5) * pitch - side / 2
         k = ((0.8, 0.0, 0.0), (0.0, 0.7, 0.1), (0.1, 0.2, 0.8))[i % 3]
-        cubes.append(rasterjit.Cube(corner=(x, y, 10.0), size=side, reflectivity=k))
+        cubes.append(rj.Cube(corner=(x, y, 10.0), size=side, reflectivity=k))
     return dataclasses.replace(base, cubes=tuple(cubes), axes=None, rays=None)
 
 

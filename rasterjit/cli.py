@@ -124,12 +124,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--size", metavar="WxH", help="screen size in pixels")
     p.set_defaults(func=cmd_info)
 
-    p = sub.add_parser("bench", help="run a benchmark from bench/ (tradeoff, peers)",
+    p = sub.add_parser("bench", help="run a benchmark from bench/ (tradeoff, peers, ab)",
                        description="Run a benchmark of the source checkout's bench/ folder; "
                                    "arguments after the name go to the benchmark "
                                    "(rasterjit bench tradeoff --help).")
     p.add_argument("name", choices=BENCHES, help="tradeoff: speed against accuracy of every "
-                   "rendering choice; peers: against OpenCV, Pillow and Mesa llvmpipe")
+                   "rendering choice; peers: against OpenCV, Pillow and Mesa llvmpipe; ab: two "
+                   "versions of rasterjit alternating in one process")
     p.add_argument("args", nargs=argparse.REMAINDER, help="arguments for the benchmark")
     p.set_defaults(func=cmd_bench)
 
@@ -137,7 +138,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-BENCHES = ("tradeoff", "peers")
+BENCHES = ("tradeoff", "peers", "ab")
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
