@@ -260,19 +260,18 @@ class _PolygonBuilder:
         screen, clipped to the guard band (see pipeline.clip_polygon_rect)."""
         uv = self.cam.screen(pv)
         W, H = self.cam.W, self.cam.H
-        on = ((uv[:, :, 0].max(axis=1) > 0) & (uv[:, :, 0].min(axis=1) < W)
-              & (uv[:, :, 1].max(axis=1) > 0) & (uv[:, :, 1].min(axis=1) < H))
+        lo, hi = uv.min(axis=1), uv.max(axis=1)                                  # (m, 2)
+        on = (hi[:, 0] > 0) & (lo[:, 0] < W) & (hi[:, 1] > 0) & (lo[:, 1] < H)
         if not on.any():
             return
-        uv, vI = uv[on], vI[on]
+        uv, vI, lo, hi = uv[on], vI[on], lo[on], hi[on]
         viz = 1.0 / pv[on][:, :, 2]
         # per vertex: I (screen-linear, bilinear), I/z and 1/z (screen-linear, perspective)
         attrs = np.stack([vI, vI * viz, viz], axis=2)
         rest = [normal[on], refl[on], anchor[on], ids[on], value[on]]
         g = GUARD_BAND * max(W, H)
         box = (-g, -g, W + g, H + g)
-        wide = ((uv[:, :, 0].min(axis=1) < box[0]) | (uv[:, :, 1].min(axis=1) < box[1])
-                | (uv[:, :, 0].max(axis=1) > box[2]) | (uv[:, :, 1].max(axis=1) > box[3]))
+        wide = (lo[:, 0] < box[0]) | (lo[:, 1] < box[1]) | (hi[:, 0] > box[2]) | (hi[:, 1] > box[3])
         for i in np.flatnonzero(wide):
             cuv, cat = pl.clip_polygon_rect(uv[i], attrs[i], box)
             if len(cuv) >= 3:

@@ -299,6 +299,10 @@ def ground_shadow_polygon(lo, hi, Ps, square: np.ndarray) -> np.ndarray:
 
 
 _PAIR_I, _PAIR_J = np.triu_indices(8, k=1)
+#: (28, 8): pair p of box vertices (_PAIR_I[p], _PAIR_J[p]) marks its two vertices.
+_PAIR_INCIDENCE = np.zeros((28, 8), dtype=np.int64)
+_PAIR_INCIDENCE[np.arange(28), _PAIR_I] = 1
+_PAIR_INCIDENCE[np.arange(28), _PAIR_J] = 1
 _BOX_BITS = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0],
                       [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1]], dtype=np.float64)
 
@@ -340,10 +344,7 @@ def ground_shadow_hulls(lo: np.ndarray, hi: np.ndarray, Ps, square: np.ndarray
         sgn = np.einsum("mkd,mpd->mkp", v, nrm)                                  # (m, 8, 28)
         tol = 1e-12 * nl[:, None, :] * vlen[:, :, None]
         facet = ok & (np.all(sgn >= -tol, axis=1) | np.all(sgn <= tol, axis=1))  # (m, 28)
-        member = np.zeros((len(fast), 8), dtype=bool)
-        for p in range(28):
-            member[:, _PAIR_I[p]] |= facet[:, p]
-            member[:, _PAIR_J[p]] |= facet[:, p]
+        member = (facet.astype(np.int64) @ _PAIR_INCIDENCE) > 0   # vertices on some facet
         G = Ps[:2] + zs * v[..., :2] / (-v[..., 2:3])                             # (m, 8, 2)
         cnt = member.sum(axis=1)
         centre = np.sum(G * member[..., None], axis=1) / np.maximum(cnt, 1)[:, None]
