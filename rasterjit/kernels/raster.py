@@ -96,6 +96,18 @@ NO_SHADOWS, SHADOW_POLYGONS, SHADOW_RAYS = 0, 1, 2
 
 
 @njit(cache=CACHE, inline="always", error_model=ERRORS)
+def span_cols(vx, vy, start, r0, r1, f, row, yc, width):
+    """Columns c0:c1 of the row `row` (centre y = yc) whose centres polygon f covers (its row
+    range r0[f]:r1[f] and its span on the row, clipped to the screen); (0, 0) if none."""
+    if row < r0[f] or row >= r1[f]:
+        return 0, 0
+    ok, xl, al, bl, tl, xr, ar, br, tr = row_span(vx, vy, start[f], start[f + 1], yc)
+    if not ok:
+        return 0, 0
+    return col_range(xl, xr, width)
+
+
+@njit(cache=CACHE, inline="always", error_model=ERRORS)
 def depth_row(plane, f, yc):
     """(A, B) with 1/z_v = A xc + B along the row y = yc of polygon f's plane: every kernel
     computes a pixel's 1/z_v as ``A * xc + B`` from these, so it is the same bit for bit
@@ -206,12 +218,9 @@ def _nearest_polygons(fr, izr, row, yc, vx, vy, start, r0, r1, plane, ft):
         fr[col] = -1
         izr[col] = 0.0
     for f in range(len(r0)):
-        if row < r0[f] or row >= r1[f]:
+        c0, c1 = span_cols(vx, vy, start, r0, r1, f, row, yc, W)
+        if c0 >= c1:
             continue
-        ok, xl, al, bl, tl, xr, ar, br, tr = row_span(vx, vy, start[f], start[f + 1], yc)
-        if not ok:
-            continue
-        c0, c1 = col_range(xl, xr, W)
         A, B = depth_row(plane, f, yc)
         for col in range(U(c0), U(c1)):
             iz = A * (ft(col) + half) + B
@@ -227,12 +236,7 @@ def _shadow_polygons_row(fr, shr, sr, row, yc, poly_id, spoly):
     svx, svy, sstart, sr0, sr1 = spoly
     W = len(fr)
     for s in range(len(sr0)):
-        if row < sr0[s] or row >= sr1[s]:
-            continue
-        ok, xl, al, bl, tl, xr, ar, br, tr = row_span(svx, svy, sstart[s], sstart[s + 1], yc)
-        if not ok:
-            continue
-        c0, c1 = col_range(xl, xr, W)
+        c0, c1 = span_cols(svx, svy, sstart, sr0, sr1, s, row, yc, W)
         for col in range(c0, c1):
             f = fr[col]
             if f >= 0 and poly_id[f] == 0:
@@ -466,12 +470,7 @@ def fill_flat(rgb, vx, vy, start, colors):
         for row in range(t, H, STRIPES):
             yc = row + 0.5
             for f in range(n):
-                if row < r0[f] or row >= r1[f]:
-                    continue
-                ok, xl, al, bl, tl, xr, ar, br, tr = row_span(vx, vy, start[f], start[f + 1], yc)
-                if not ok:
-                    continue
-                c0, c1 = col_range(xl, xr, W)
+                c0, c1 = span_cols(vx, vy, start, r0, r1, f, row, yc, W)
                 if c1 <= c0:
                     continue
                 o = (row * W + c0) * 3
