@@ -49,8 +49,11 @@ def extract(rev: str, dest: Path, name: str) -> Path:
         return target
     tmp = dest / f"_{name}"
     tmp.mkdir()
-    archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev, "rasterjit"],
-                             capture_output=True)
+    try:
+        archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev, "rasterjit"],
+                                 capture_output=True)
+    except FileNotFoundError:
+        raise AbError(f"git is needed to export rasterjit at {rev!r}, and it is not installed") from None
     if archive.returncode != 0:
         raise AbError(f"git cannot export rasterjit at {rev!r}: "
                       f"{archive.stderr.decode(errors='replace').strip()}")
@@ -150,7 +153,7 @@ def _positive(text: str) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="rasterjit bench ab", description=__doc__.split("\n\n")[0])
-    p.add_argument("a", help="version A: a git revision")
+    p.add_argument("a", help=f"version A: a git revision, or {WORKTREE!r}")
     p.add_argument("b", nargs="?", default=WORKTREE,
                    help=f"version B: a git revision, or {WORKTREE!r} (default: the files as they are)")
     p.add_argument("--size", type=_size, default=(1920, 1080), metavar="WxH",
