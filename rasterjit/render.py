@@ -219,7 +219,7 @@ def _shadow_arrays(scene: Scene, g: geometry.FrameGeometry, f: geometry.Polygons
 def _no_surfaces(H: int, W: int, ft) -> _Pass:
     """A pass that rasterizes nothing: background everywhere."""
     none = np.empty(0, dtype=ft)
-    return _Pass(face=buffers.full((H, W), -1, np.int32), shadow=buffers.full((H, W), False, np.bool_),
+    return _Pass(face=buffers.full((H, W), -1, _index_type(0)), shadow=buffers.full((H, W), False, np.bool_),
                  shade=np.empty((0, 0), dtype=ft),
                  polygons=(none, none, np.zeros(1, np.int64), np.empty((0, 3), dtype=ft)),
                  poly_id=np.empty(0, np.int64), refl=np.empty((0, 3)), mode=kernels.IDS,
@@ -254,17 +254,17 @@ def _rasterize(scene: Scene, g: geometry.FrameGeometry, shading: str, shadows: s
     sp = _shading_arrays(g, f, shading, ft)
     shadow_mode, spoly, boxes = _shadow_arrays(scene, g, f, shadows, ft)
     # the kernel writes every sample of face and shadow, and shade where it is read
-    p = _Pass(face=buffers.empty((H, W), _index_type(len(f))), shadow=buffers.empty((H, W), np.bool_),
-              shade=buffers.empty((H, W), ft),
-              polygons=_cast(ft, f.vx, f.vy) + (f.start, _cast(ft, f.plane)[0]),
-              poly_id=f.poly_id, refl=f.refl, mode=mode, i_range=(math.inf, -math.inf))
-    lo, hi = kernels.rasterize(p.face, p.shadow, p.shade, *p.polygons[:3], f.r0, f.r1, p.polygons[3],
-                               f.poly_id, mode, sp, shadow_mode, spoly, boxes, K, ft)
-    p.i_range = (float(lo), float(hi))
+    face = buffers.empty((H, W), _index_type(len(f)))
+    shadow = buffers.empty((H, W), np.bool_)
+    shade = buffers.empty((H, W), ft)
+    vx, vy, plane = _cast(ft, f.vx, f.vy, f.plane)
+    lo, hi = kernels.rasterize(face, shadow, shade, vx, vy, f.start, f.r0, f.r1, plane, f.poly_id,
+                               mode, sp, shadow_mode, spoly, boxes, K, ft)
     stages.append(_STAGE[shading] if lit else "raster_ids")
     if shadow_mode != kernels.NO_SHADOWS:
         stages.append("fill_shadow" if shadow_mode == kernels.SHADOW_POLYGONS else "shadow_rays")
-    return p
+    return _Pass(face=face, shadow=shadow, shade=shade, polygons=(vx, vy, f.start, plane),
+                 poly_id=f.poly_id, refl=f.refl, mode=mode, i_range=(float(lo), float(hi)))
 
 
 def _post(scene: Scene, g: geometry.FrameGeometry, p: _Pass, rgb: np.ndarray,

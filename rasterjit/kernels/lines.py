@@ -104,7 +104,7 @@ def _prepare_all(rgb, x0, y0, x1, y1, margin):
     n = len(x0)
     kind = np.zeros(n, np.int8)
     seg = np.empty((n, 7))
-    for i in prange(n):
+    for i in range(n):
         ok, a0, b0, a1, b1, nm, x_major, lo, hi, m = _prepare(rgb, x0[i], y0[i], x1[i], y1[i], margin)
         if ok:
             kind[i] = 1 if x_major else 2
