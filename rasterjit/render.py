@@ -157,6 +157,12 @@ def render(scene: Scene, shading: str = "bilinear", *, precision: str = "float64
                  make_arrays=lambda: _float_arrays(centre, K, g.unit))
 
 
+def _workers() -> int:
+    """How many row sets the raster and levels kernels deal the rows into: one a thread
+    (worker t has rows t, t + workers, ... and its own row buffers)."""
+    return numba.get_num_threads()
+
+
 def _reflectivity(scene: Scene, ft) -> np.ndarray:
     """K by Frame id (ids + 0: the ground, k: the k-th cube), in precision ft."""
     K = np.zeros((len(scene.cubes) + 1, 3), dtype=ft)
@@ -259,7 +265,7 @@ def _rasterize(scene: Scene, g: geometry.FrameGeometry, shading: str, shadows: s
     shade = buffers.empty((H, W), ft)
     vx, vy, plane = _cast(ft, f.vx, f.vy, f.plane)
     lo, hi = kernels.rasterize(face, shadow, shade, vx, vy, f.start, f.r0, f.r1, plane, f.poly_id,
-                               mode, sp, shadow_mode, spoly, boxes, K, ft)
+                               mode, sp, shadow_mode, spoly, boxes, K, ft, _workers())
     stages.append(_STAGE[shading] if lit else "raster_ids")
     if shadow_mode != kernels.NO_SHADOWS:
         stages.append("fill_shadow" if shadow_mode == kernels.SHADOW_POLYGONS else "shadow_rays")
@@ -284,6 +290,7 @@ def _post(scene: Scene, g: geometry.FrameGeometry, p: _Pass, rgb: np.ndarray,
     if not lo <= hi:  # surfaces were set up but none covers a sample
         rgb.fill(0)
         return (math.nan, math.nan)
-    kernels.to_levels(p.face, p.shade, p.poly_id, K, lo, hi, float(scene.screen.floor), rgb, ft)
+    kernels.to_levels(p.face, p.shade, p.poly_id, K, lo, hi, float(scene.screen.floor), rgb, ft,
+                      _workers())
     stages.append("post")
     return (lo / g.unit ** 2, hi / g.unit ** 2)

@@ -283,3 +283,23 @@ def test_a_wide_polygon_index_gives_the_same_frame(monkeypatch, shading):
     wide = rj.render(s, shading, shadows="exact")
     for name in ("rgb", "ids", "shadow", "intensity", "depth"):
         np.testing.assert_array_equal(getattr(narrow, name), getattr(wide, name), err_msg=name)
+
+
+@pytest.mark.parametrize("shadows", ["polygon", "exact"])
+@pytest.mark.parametrize("shading", ["flat", "bilinear", "exact"])
+def test_every_worker_count_gives_the_same_frame(monkeypatch, shading, shadows):
+    """The raster and levels kernels deal the rows to workers (t, t + workers, ...), each
+    with its own row buffers and intensity range: any count, one that does not divide the
+    rows or exceeds them too, gives the frame one worker gives."""
+    render_mod = importlib.import_module("rasterjit.render")
+    s = rj.demo_scene().with_size(41, 23)
+    frames = {}
+    for workers in (1, 2, 3, 7, 40):
+        monkeypatch.setattr(render_mod, "_workers", lambda w=workers: w)
+        frames[workers] = rj.render(s, shading, shadows=shadows)
+    assert frames[1].shadow.any() and (frames[1].ids == 0).any()
+    for workers, f in frames.items():
+        for name in ("rgb", "ids", "shadow", "intensity", "depth"):
+            np.testing.assert_array_equal(getattr(frames[1], name), getattr(f, name),
+                                          err_msg=f"{name}, {workers} workers")
+        assert f.intensity_range == frames[1].intensity_range

@@ -13,12 +13,12 @@ from .raster import copy_into, depth_row, row_runs
 
 
 @njit(parallel=PARALLEL, cache=CACHE, error_model=ERRORS)
-def to_levels(face, shade, poly_id, K, i_min, i_max, floor, rgb, ft):
+def to_levels(face, shade, poly_id, K, i_min, i_max, floor, rgb, ft, workers):
     """L = floor + (255 - floor)(I - I_min)/(I_max - I_min), rounded, with I_c = K[id, c] shade
     on surface pixels, in precision ft; background pixels (face < 0) black.  ``face`` and
     ``shade`` are rasterize's: the visible polygon and the diffuse factor (0 in shadow) of
     every pixel.  A uniform frame (I_max = I_min) is at 255 when lit and at the floor when
-    dark."""
+    dark.  Worker t of ``workers`` (one a thread) does rows t, t + workers, ...."""
     H, W = face.shape
     zero = ft(0.0)
     lo = ft(i_min)
@@ -27,12 +27,13 @@ def to_levels(face, shade, poly_id, K, i_min, i_max, floor, rgb, ft):
     gain = (ft(255.0) - fl) / span if span > zero else zero
     flat = _level(ft(255.0) if i_max > 0.0 else fl)
     out = rgb.reshape(-1)
-    rs_t = np.empty((STRIPES, W + 1), np.int64)
-    rf_t = np.empty((STRIPES, W), face.dtype)
-    lv_t = np.empty((STRIPES, 3 * W), np.uint8)   # a row's levels, in cache until copied out
-    for t in prange(STRIPES):
+    nw = max(1, workers)   # each worker has its rows and its row buffers
+    rs_t = np.empty((nw, W + 1), np.int64)
+    rf_t = np.empty((nw, W), face.dtype)
+    lv_t = np.empty((nw, 3 * W), np.uint8)   # a row's levels, in cache until copied out
+    for t in prange(nw):
         rs, rf, lv = rs_t[t], rf_t[t], lv_t[t]
-        for row in range(t, H, STRIPES):
+        for row in range(t, H, nw):
             n_runs = row_runs(face[row], rs, rf)
             _levels_row(lv, rs, rf, n_runs, shade[row], poly_id, K, span > zero, fl, gain, lo,
                         flat)

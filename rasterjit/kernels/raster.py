@@ -351,7 +351,7 @@ def _store_surface(out, shr, rs, rf, n_runs):
 
 @njit(parallel=PARALLEL, cache=CACHE, error_model=ERRORS)
 def rasterize(face, shadow, shade, vx, vy, start, r0, r1, plane, poly_id, mode, sp,
-              shadow_mode, spoly, boxes, K, ft):
+              shadow_mode, spoly, boxes, K, ft, workers):
     """Visibility, diffuse shading, shadows and the frame's intensity range in one pass over
     the rows (each row's depth and shade stay in a row buffer, in cache, and never go to
     memory).
@@ -365,20 +365,23 @@ def rasterize(face, shadow, shade, vx, vy, start, r0, r1, plane, poly_id, mode, 
     ground, SHADOW_RAYS casts a ray a lit pixel against the cubes ``boxes`` = (lo, hi, eps).
     Returns (I_min, I_max) of I_c = K[id, c] shade over every channel of every surface pixel
     (``K`` the reflectivity by id; products in precision ft); (inf, -inf) in mode IDS or
-    when no surface covers a pixel centre."""
+    when no surface covers a pixel centre.  Worker t of ``workers`` (one a thread) does rows
+    t, t + workers, ..., so threads share the sky and the ground alike."""
     H, W = face.shape
-    lo = np.full(STRIPES, np.inf)
-    hi = np.full(STRIPES, -np.inf)
+    nw = max(1, workers)
+    lo = np.full(nw, np.inf)
+    hi = np.full(nw, -np.inf)
     half = ft(0.5)
-    # each stripe's row buffers (allocated once: an allocation a stripe costs more than a
-    # small frame's rows); they stay in cache, and face and shadow rows are copied out whole
-    izr_t = np.empty((STRIPES, W), ft)
-    shr_t = np.empty((STRIPES, W), ft)
-    fr_t = np.empty((STRIPES, W), face.dtype)
-    sr_t = np.empty((STRIPES, W), np.bool_)
-    rs_t = np.empty((STRIPES, W + 1), np.int64)
-    rf_t = np.empty((STRIPES, W), face.dtype)
-    for t in prange(STRIPES):
+    # each worker's row buffers (a few rows' worth: they stay in cache and never reach
+    # malloc's mmap threshold, whose fresh pages cost a fault each), allocated once a call;
+    # face and shadow rows are copied out whole
+    izr_t = np.empty((nw, W), ft)
+    shr_t = np.empty((nw, W), ft)
+    fr_t = np.empty((nw, W), face.dtype)
+    sr_t = np.empty((nw, W), np.bool_)
+    rs_t = np.empty((nw, W + 1), np.int64)
+    rf_t = np.empty((nw, W), face.dtype)
+    for t in prange(nw):
         izr = izr_t[t]
         shr = shr_t[t]
         fr = fr_t[t]
@@ -387,7 +390,7 @@ def rasterize(face, shadow, shade, vx, vy, start, r0, r1, plane, poly_id, mode, 
         rf = rf_t[t]
         a = np.inf
         b = -np.inf
-        for row in range(t, H, STRIPES):
+        for row in range(t, H, nw):
             yc = ft(row) + half
             _nearest_polygons(fr, izr, row, yc, vx, vy, start, r0, r1, plane, ft)
             for col in range(W):
@@ -407,7 +410,7 @@ def rasterize(face, shadow, shade, vx, vy, start, r0, r1, plane, poly_id, mode, 
         hi[t] = b
     a = np.inf
     b = -np.inf
-    for t in range(STRIPES):   # a loop: np.min would compile its own kernel (~0.4 s cold)
+    for t in range(nw):   # a loop: np.min would compile its own kernel (~0.4 s cold)
         a = min(a, lo[t])
         b = max(b, hi[t])
     return a, b
