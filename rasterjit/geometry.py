@@ -10,6 +10,7 @@ whatever the scene's scale.  Only the parts a scene has are built.
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -17,7 +18,7 @@ import numpy as np
 
 from . import pipeline as pl
 from .kernels.raster import I_LIMIT
-from .scene import Scene
+from .scene import Cube, Ground, Light, Scene
 
 AXIS_COLORS = np.array([[255, 0, 0], [0, 255, 0], [0, 0, 255]], dtype=np.uint8)
 RAY_COLOR = (0, 255, 0)
@@ -152,8 +153,8 @@ def near_plane(scene: Scene, cam: Camera, unit: float) -> float:
     rho = math.hypot(*cam.eye)
     d = []
     if scene.cubes:
-        lo, hi, _ = _cube_arrays(scene, unit)
-        gap = np.maximum(np.maximum(lo - cam.eye, 0.0), cam.eye - hi)
+        w = world(scene, unit)
+        gap = np.maximum(np.maximum(w.lo - cam.eye, 0.0), cam.eye - w.hi)
         d.append(float(pl.safe_norm(gap, axis=1).min()))
     if scene.ground is not None and cam.eye[2] > 0:
         d.append(float(cam.eye[2]))
@@ -202,21 +203,25 @@ def _fit_points(scene: Scene, unit: float) -> np.ndarray:
     """The world points (normalised) the automatic scale keeps on the screen: cube vertices,
     axis ends, the light and its rays' shadow points; the ground only in an empty scene."""
     pts = [np.zeros((1, 3))]
+    w = world(scene, unit)
     if scene.cubes:
-        lo, hi, _ = _cube_arrays(scene, unit)
-        pts.append(_box_vertices(lo, hi).reshape(-1, 3))
+        pts.append(_box_vertices(w.lo, w.hi).reshape(-1, 3))
     if scene.axes is not None:
         pts.append(np.eye(3) * scene.axes.length / unit)
     if scene.light is not None:
-        Ps = np.asarray(scene.light.position) / unit
-        pts.append(Ps[None])
+        pts.append(w.Ps[None])
         if scene.rays is not None and scene.cubes:
-            _, R, casts = _top_shadow_points(scene, unit, Ps)
+            _, R, casts = w.top_shadow_points
             pts.append(R[casts])
     if len(pts) == 1 and scene.ground is not None:
         pts.append(pl.ground_corners(scene.ground) / unit)
     return np.concatenate(pts)
 
+
+
+def _meets_screen(lo, hi, W: int, H: int):
+    """Whether screen bounds [lo, hi] ((u, v) pairs, or arrays of them) overlap the frame."""
+    return (hi[0] > 0) & (lo[0] < W) & (hi[1] > 0) & (lo[1] < H)
 
 
 class _PolygonBuilder:
@@ -261,7 +266,7 @@ class _PolygonBuilder:
         uv = self.cam.screen(pv)
         W, H = self.cam.W, self.cam.H
         lo, hi = uv.min(axis=1), uv.max(axis=1)                                  # (m, 2)
-        on = (hi[:, 0] > 0) & (lo[:, 0] < W) & (hi[:, 1] > 0) & (lo[:, 1] < H)
+        on = _meets_screen(lo.T, hi.T, W, H)
         if not on.any():
             return
         uv, vI, lo, hi = uv[on], vI[on], lo[on], hi[on]
@@ -274,7 +279,8 @@ class _PolygonBuilder:
         wide = (lo[:, 0] < box[0]) | (lo[:, 1] < box[1]) | (hi[:, 0] > box[2]) | (hi[:, 1] > box[3])
         for i in np.flatnonzero(wide):
             cuv, cat = pl.clip_polygon_rect(uv[i], attrs[i], box)
-            if len(cuv) >= 3:
+            # the clipped polygon's bounds can leave the screen that the unclipped ones met
+            if len(cuv) >= 3 and _meets_screen(cuv.min(axis=0), cuv.max(axis=0), W, H):
                 self._block(cuv[None], cat[None], *(r[i:i + 1] for r in rest))
         if (~wide).any():
             self._block(uv[~wide], attrs[~wide], *(r[~wide] for r in rest))
@@ -328,22 +334,61 @@ def _box_vertices(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     return lo[:, None, :] + _BITS[None] * (hi - lo)[:, None, :]
 
 
-def _top_shadow_points(scene: Scene, unit: float, Ps: np.ndarray
-                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Every cube's four top vertices (4n, 3), their shadow points on the ground (eq. 1, 5)
-    and which of them cast one (the ray casts that `rays` draws)."""
-    lo, hi, _ = _cube_arrays(scene, unit)
-    top = _box_vertices(lo, hi)[:, 4:].reshape(-1, 3)
-    R, casts = pl.shadow_point(top, Ps, pl.shadow_lambda(top, Ps))
-    return top, R, casts
+class World:
+    """The camera-independent part of a scene's set-up, in normalised units: the cubes as
+    arrays, their top vertices' shadow points (eq. 1, 5) and their shadow polygons on the
+    ground (pipeline.ground_shadow_hulls).  Each part is computed when first needed; the
+    arrays are read-only, as :func:`world` shares them between frames."""
+
+    def __init__(self, cubes: tuple[Cube, ...], light: Light | None, ground: Ground | None,
+                 unit: float):
+        self.ground, self.unit = ground, unit
+        n = len(cubes)
+        self.lo = _frozen(np.array([c.corner for c in cubes], dtype=np.float64).reshape(n, 3) / unit)
+        self.hi = _frozen(np.array([c.far_corner for c in cubes], dtype=np.float64).reshape(n, 3) / unit)
+        self.K = _frozen(np.array([c.reflectivity for c in cubes], dtype=np.float64).reshape(n, 3))
+        self.Ps = None if light is None else _frozen(np.asarray(light.position) / unit)
+
+    @functools.cached_property
+    def top_shadow_points(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Every cube's four top vertices (4n, 3), their shadow points on the ground and which
+        of them cast one (the ray casts that `rays` draws); needs a light."""
+        top = _box_vertices(self.lo, self.hi)[:, 4:].reshape(-1, 3)
+        R, casts = pl.shadow_point(top, self.Ps, pl.shadow_lambda(top, self.Ps))
+        return _frozen(top), _frozen(R), _frozen(casts)
+
+    @functools.cached_property
+    def shadow_polygons(self) -> list[tuple[np.ndarray, ...]]:
+        """Each cube's shadow polygon on the ground square (pipeline.ground_shadow_hulls), as
+        world polygons grouped by vertex count: (pw (m, k, 3), normal, refl, ids) for
+        _PolygonBuilder.add_batch; needs a light and a ground."""
+        square = pl.ground_corners(self.ground)[:, :2] / self.unit
+        pts, counts = pl.ground_shadow_hulls(self.lo, self.hi, self.Ps, square)
+        K = np.asarray(self.ground.reflectivity, dtype=np.float64)
+        groups = []
+        for k in np.unique(counts[counts >= 3]).tolist():
+            same = pts[counts == k, :k]                                         # (m, k, 2)
+            m = len(same)
+            pw = np.concatenate([same, np.zeros(same.shape[:2] + (1,))], axis=2)
+            groups.append(tuple(map(_frozen, (pw, np.tile(pl.GROUND_NORMAL, (m, 1)), np.tile(K, (m, 1)),
+                                              np.zeros(m, np.int64)))))
+        return groups
 
 
-def _cube_arrays(scene: Scene, unit: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Minimum and maximum corners (n, 3) of every cube, normalised, and reflectivities."""
-    lo = np.array([c.corner for c in scene.cubes], dtype=np.float64).reshape(-1, 3) / unit
-    hi = np.array([c.far_corner for c in scene.cubes], dtype=np.float64).reshape(-1, 3) / unit
-    K = np.array([c.reflectivity for c in scene.cubes], dtype=np.float64).reshape(-1, 3)
-    return lo, hi, K
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a.setflags(write=False)
+    return a
+
+
+#: The last few scenes' worlds (a scene's parts are frozen, hashable dataclasses).
+_world = functools.lru_cache(maxsize=8)(World)
+
+
+def world(scene: Scene, unit: float) -> World:
+    """The :class:`World` of `scene`, shared by every frame of scenes with the same cubes,
+    light and ground (an orbiting camera, a re-rendered frame): the shadow polygons on
+    the ground are not recomputed while only the camera or the screen changes."""
+    return _world(scene.cubes, scene.light, scene.ground, unit)
 
 
 def _faces(scene: Scene, cam: Camera, near: float, unit: float, shading: str) -> Polygons:
@@ -354,7 +399,23 @@ def _faces(scene: Scene, cam: Camera, near: float, unit: float, shading: str) ->
     corners = Ps is not None and shading in ("bilinear", "perspective")
     centre = Ps is not None and shading == "flat"
 
-    def add(pw, n, K, ids):
+    parts = []   # (pw (m, 4, 3), normal, refl, ids): the cubes' front faces, the ground
+    if scene.cubes:
+        w = world(scene, unit)
+        lo, hi, K = w.lo, w.hi, w.K
+        gap = np.maximum(np.maximum(lo - cam.eye, 0.0), cam.eye - hi)
+        order = np.argsort(np.sum(gap * gap, axis=1), kind="stable")
+        verts = _box_vertices(lo[order], hi[order])                             # (n, 8, 3)
+        quads = verts[:, pl.FACE_CORNERS]                                        # (n, 6, 4, 3)
+        front = np.einsum("nfd,fd->nf", cam.eye - quads[:, :, 0], pl.FACE_NORMALS) > 0.0
+        ci, fi = np.nonzero(front)
+        parts.append((quads[ci, fi], pl.FACE_NORMALS[fi], K[order[ci]], order[ci] + 1))
+    g = scene.ground
+    if g is not None and cam.eye[2] > 0:
+        parts.append(((pl.ground_corners(g) / unit)[None], pl.GROUND_NORMAL[None],
+                      np.asarray(g.reflectivity, float)[None], np.array([0])))
+    if parts:   # one batch: the ground is a quad like the faces
+        pw, n, K, ids = (np.concatenate(a) for a in zip(*parts)) if len(parts) > 1 else parts[0]
         m, k = pw.shape[:2]
         vI = value = None
         if corners:
@@ -363,20 +424,6 @@ def _faces(scene: Scene, cam: Camera, near: float, unit: float, shading: str) ->
         if centre:
             value = np.minimum(pl.diffuse(pw.mean(axis=1), n, 1.0, Ps)[:, 0], I_LIMIT)
         b.add_batch(pw, n, K, ids, vI, value)
-
-    if scene.cubes:
-        lo, hi, K = _cube_arrays(scene, unit)
-        gap = np.maximum(np.maximum(lo - cam.eye, 0.0), cam.eye - hi)
-        order = np.argsort(np.sum(gap * gap, axis=1), kind="stable")
-        verts = _box_vertices(lo[order], hi[order])                             # (n, 8, 3)
-        quads = verts[:, pl.FACE_CORNERS]                                        # (n, 6, 4, 3)
-        front = np.einsum("nfd,fd->nf", cam.eye - quads[:, :, 0], pl.FACE_NORMALS) > 0.0
-        ci, fi = np.nonzero(front)
-        add(quads[ci, fi], pl.FACE_NORMALS[fi], K[order[ci]], order[ci] + 1)
-    g = scene.ground
-    if g is not None and cam.eye[2] > 0:
-        pw = (pl.ground_corners(g) / unit)[None]
-        add(pw, pl.GROUND_NORMAL[None], np.asarray(g.reflectivity, float)[None], np.array([0]))
     return b.pack()
 
 
@@ -385,17 +432,9 @@ def _shadows(scene: Scene, cam: Camera, near: float, unit: float) -> Polygons | 
     g, light = scene.ground, scene.light
     if g is None or light is None or not scene.cubes or cam.eye[2] <= 0 or light.position[2] <= 0:
         return None
-    Ps = np.asarray(light.position) / unit
-    square = pl.ground_corners(g)[:, :2] / unit
     b = _PolygonBuilder(cam, near)
-    lo, hi, _ = _cube_arrays(scene, unit)
-    pts, counts = pl.ground_shadow_hulls(lo, hi, Ps, square)
-    K = np.asarray(g.reflectivity, dtype=np.float64)
-    for k in np.unique(counts[counts >= 3]).tolist():
-        same = pts[counts == k, :k]                                             # (m, k, 2)
-        pw = np.concatenate([same, np.zeros(same.shape[:2] + (1,))], axis=2)
-        m = len(same)
-        b.add_batch(pw, np.tile(pl.GROUND_NORMAL, (m, 1)), np.tile(K, (m, 1)), np.zeros(m, np.int64))
+    for group in world(scene, unit).shadow_polygons:
+        b.add_batch(*group)
     return b.pack() if len(b) else None
 
 
@@ -413,7 +452,7 @@ def _segments(scene: Scene, cam: Camera, near: float, unit: float) -> Segments:
         cols.append(AXIS_COLORS)
     Ps = None if scene.light is None else np.asarray(scene.light.position) / unit
     if scene.rays is not None and Ps is not None and scene.cubes:
-        top, R, casts = _top_shadow_points(scene, unit, Ps)
+        top, R, casts = world(scene, unit).top_shadow_points
         A += [np.broadcast_to(Ps, top.shape), top[casts]]   # light -> vertex, vertex -> shadow
         B += [top, R[casts]]
         cols.append(np.tile(RAY_COLOR, (len(top) + int(casts.sum()), 1)))
@@ -465,7 +504,7 @@ def build(scene: Scene, shading: str = "bilinear", size: tuple[int, int] | None 
     on a finer grid)."""
     cam, unit, near = setup_camera(scene, size, scale)
     ray0, ray_u, ray_v = cam.pixel_rays()
-    box_lo, box_hi, _ = _cube_arrays(scene, unit)
+    w = world(scene, unit)
     empty = Segments(*(np.empty(0),) * 4, np.empty((0, 3), np.uint8))
     return FrameGeometry(
         width=cam.W, height=cam.H, scale=cam.scale, unit=unit, near=near, T=cam.T_world,
@@ -473,5 +512,5 @@ def build(scene: Scene, shading: str = "bilinear", size: tuple[int, int] | None 
         shadows=_shadows(scene, cam, near, unit),
         lines=_segments(scene, cam, near, unit) if with_lines else empty,
         eye=cam.eye, light=None if scene.light is None else np.asarray(scene.light.position) / unit,
-        box_lo=box_lo, box_hi=box_hi,
+        box_lo=w.lo.copy(), box_hi=w.hi.copy(),   # the frame's own (the kernels take writable arrays)
         ray0=ray0, ray_u=ray_u, ray_v=ray_v)

@@ -58,7 +58,7 @@ def _number(name: str, value: Any) -> float:
         raise SceneError(f"{name} must be finite, got {value!r}") from None
     if not math.isfinite(x):
         raise SceneError(f"{name} must be finite, got {value!r}")
-    return x
+    return x + 0.0   # -0.0 is 0.0: equal parts of scenes are the same numbers (see geometry.world)
 
 
 def _length(name: str, value: Any) -> float:

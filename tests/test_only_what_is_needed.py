@@ -213,6 +213,15 @@ def test_a_ground_seen_from_below_is_not_rasterized():
     assert 0 not in g.faces.poly_id.tolist()
 
 
+def test_a_ground_clipped_off_the_screen_is_not_rasterized():
+    """A camera a hair (1e-49) above the ground: the near-clipped ground's bounds meet the
+    screen, but once clipped to the guard band it lies wholly above the frame."""
+    e = 7.104499948083898e-50
+    g = assert_only_visible_faces(_scene(camera=rj.Camera(eye=(e, e, e)), screen=rj.Screen(64, 48)),
+                                  "flat")
+    assert len(g.faces) == 0
+
+
 coord = st.floats(-400, 400, allow_nan=False)
 
 

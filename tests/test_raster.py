@@ -303,3 +303,30 @@ def test_every_worker_count_gives_the_same_frame(monkeypatch, shading, shadows):
             np.testing.assert_array_equal(getattr(frames[1], name), getattr(f, name),
                                           err_msg=f"{name}, {workers} workers")
         assert f.intensity_range == frames[1].intensity_range
+
+
+def test_shared_world_geometry_follows_every_change_of_light_cubes_and_ground():
+    """geometry.world shares the camera-independent set-up (shadow polygons, ray casts)
+    between frames of scenes with the same cubes, light and ground: a frame after a change
+    of any of them is the frame a fresh process (an empty cache) gives."""
+    s = dataclasses.replace(rj.demo_scene(), rays=rj.Rays())
+    changes = [
+        dict(camera=rj.Camera(eye=(-150.0, 260.0, 180.0))),
+        dict(light=rj.Light((60.0, -40.0, 260.0))),
+        dict(cubes=(dataclasses.replace(s.cubes[0], corner=(-60.0, 20.0, 0.0)),)),
+        dict(ground=rj.Ground(size=300.0)),
+    ]
+    for change in changes:
+        rj.render(s, "exact")                       # fills the cache with s's world
+        t = dataclasses.replace(s, **change)
+        cached = rj.render(t, "exact")
+        geometry._world.cache_clear()
+        fresh = rj.render(t, "exact")
+        for name in ("rgb", "shadow", "ids", "intensity"):
+            np.testing.assert_array_equal(getattr(cached, name), getattr(fresh, name),
+                                          err_msg=f"{name} after {change}")
+    w = geometry.world(s, 256.0)
+    assert geometry.world(dataclasses.replace(s, camera=rj.Camera(eye=(1.0, 300.0, 90.0))), 256.0) is w
+    assert geometry.world(dataclasses.replace(s, light=rj.Light((0.0, 0.0, 400.0))), 256.0) is not w
+    with pytest.raises(ValueError):
+        w.shadow_polygons[0][0][0, 0, 0] = 1.0     # shared arrays are read-only
