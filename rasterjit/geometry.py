@@ -123,18 +123,23 @@ class Camera:
         return pw @ self.R.T + self.t
 
     def screen(self, pv: np.ndarray) -> np.ndarray:
-        """Viewer (z_v > 0) -> pixel coordinates (u, v)."""
-        return pl.to_screen(pl.perspective(pv, self.D), self.W, self.H, self.scale)
+        """Viewer (z_v > 0) -> pixel coordinates (u, v): pipeline.to_screen(perspective(pv,
+        D)) with the same roundings (x_p = (D x_v) / z_v, u = W/2 + s x_p, v = H/2 + (-s) y_p,
+        negation being exact) in fewer array operations."""
+        pp = self.D * pv[..., :2] / pv[..., 2:3]
+        return pp * np.array([self.scale, -self.scale]) + np.array([self.W / 2.0, self.H / 2.0])
 
     def depth_plane(self, n_world: np.ndarray, p_world: np.ndarray) -> np.ndarray:
         """(A, B, C) with 1/z_v = A u + B v + C on the plane through p with normal n (rows)."""
         n_v = n_world @ self.R.T
         d_v = np.sum(n_v * self.viewer(p_world), axis=-1)
         sD = self.scale * self.D
-        A = n_v[..., 0] / (sD * d_v)
-        B = -n_v[..., 1] / (sD * d_v)
-        C = (n_v[..., 2] - n_v[..., 0] * self.W / (2 * sD) + n_v[..., 1] * self.H / (2 * sD)) / d_v
-        return np.stack([A, B, C], axis=-1)
+        sDd = sD * d_v
+        plane = np.empty(d_v.shape + (3,))
+        plane[..., 0] = n_v[..., 0] / sDd
+        plane[..., 1] = -n_v[..., 1] / sDd
+        plane[..., 2] = (n_v[..., 2] - n_v[..., 0] * self.W / (2 * sD) + n_v[..., 1] * self.H / (2 * sD)) / d_v
+        return plane
 
     def pixel_rays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """World direction of the ray through pixel point (u, v), as ray0 + ray_u u + ray_v v,

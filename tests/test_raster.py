@@ -330,3 +330,16 @@ def test_shared_world_geometry_follows_every_change_of_light_cubes_and_ground():
     assert geometry.world(dataclasses.replace(s, light=rj.Light((0.0, 0.0, 400.0))), 256.0) is not w
     with pytest.raises(ValueError):
         w.shadow_polygons[0][0][0, 0, 0] = 1.0     # shared arrays are read-only
+
+
+def test_the_set_up_projection_is_the_seeds_bit_for_bit():
+    """geometry.Camera.screen is pipeline.to_screen(perspective(...)) (seed Step 2 and the
+    screen mapping) with the same roundings, for points of any magnitude."""
+    from rasterjit import pipeline as pl
+    rng = np.random.default_rng(3)
+    cam, _, _ = geometry.setup_camera(rj.demo_scene().with_size(161, 127))
+    pv = rng.standard_normal((500, 3)) * 10.0 ** rng.uniform(-30, 30, (500, 1))
+    pv[:, 2] = np.abs(pv[:, 2]) + 1e-300
+    expect = pl.to_screen(pl.perspective(pv, cam.D), cam.W, cam.H, cam.scale)
+    assert np.array_equal(cam.screen(pv), expect)
+    assert np.array_equal(cam.screen(pv.reshape(50, 10, 3)), expect.reshape(50, 10, 2))
