@@ -151,14 +151,13 @@ class Camera:
         return ray0, ray_u, ray_v
 
 
-def near_plane(scene: Scene, cam: Camera, unit: float) -> float:
+def near_plane(scene: Scene, cam: Camera, w: World) -> float:
     """A first near plane (normalised units): half the distance from the camera to the
     nearest surface, kept within [1e-12, 1e-3] rho so the projected coordinates stay finite
     (frustum_near narrows it once the screen scale is known)."""
     rho = math.hypot(*cam.eye)
     d = []
     if scene.cubes:
-        w = world(scene, unit)
         gap = np.maximum(np.maximum(w.lo - cam.eye, 0.0), cam.eye - w.hi)
         d.append(float(pl.safe_norm(gap, axis=1).min()))
     if scene.ground is not None and cam.eye[2] > 0:
@@ -204,11 +203,11 @@ def _fit_half(n: int) -> float:
     return half if half > 0 else FIT_MARGIN * n / 2.0
 
 
-def _fit_points(scene: Scene, unit: float) -> np.ndarray:
+def _fit_points(scene: Scene, w: World) -> np.ndarray:
     """The world points (normalised) the automatic scale keeps on the screen: cube vertices,
     axis ends, the light and its rays' shadow points; the ground only in an empty scene."""
     pts = [np.zeros((1, 3))]
-    w = world(scene, unit)
+    unit = w.unit
     if scene.cubes:
         pts.append(_box_vertices(w.lo, w.hi).reshape(-1, 3))
     if scene.axes is not None:
@@ -396,17 +395,16 @@ def world(scene: Scene, unit: float) -> World:
     return _world(scene.cubes, scene.light, scene.ground, unit)
 
 
-def _faces(scene: Scene, cam: Camera, near: float, unit: float, shading: str) -> Polygons:
+def _faces(scene: Scene, cam: Camera, near: float, w: World, shading: str) -> Polygons:
     """Visible cube faces (nearest cube first) and the ground, with the diffuse values the
     shading needs: at the corners (bilinear, perspective) or at the centre (flat)."""
     b = _PolygonBuilder(cam, near)
-    Ps = None if scene.light is None else np.asarray(scene.light.position) / unit
+    Ps = w.Ps
     corners = Ps is not None and shading in ("bilinear", "perspective")
     centre = Ps is not None and shading == "flat"
 
     parts = []   # (pw (m, 4, 3), normal, refl, ids): the cubes' front faces, the ground
     if scene.cubes:
-        w = world(scene, unit)
         lo, hi, K = w.lo, w.hi, w.K
         gap = np.maximum(np.maximum(lo - cam.eye, 0.0), cam.eye - hi)
         order = np.argsort(np.sum(gap * gap, axis=1), kind="stable")
@@ -417,7 +415,7 @@ def _faces(scene: Scene, cam: Camera, near: float, unit: float, shading: str) ->
         parts.append((quads[ci, fi], pl.FACE_NORMALS[fi], K[order[ci]], order[ci] + 1))
     g = scene.ground
     if g is not None and cam.eye[2] > 0:
-        parts.append(((pl.ground_corners(g) / unit)[None], pl.GROUND_NORMAL[None],
+        parts.append(((pl.ground_corners(g) / w.unit)[None], pl.GROUND_NORMAL[None],
                       np.asarray(g.reflectivity, float)[None], np.array([0])))
     if parts:   # one batch: the ground is a quad like the faces
         pw, n, K, ids = (np.concatenate(a) for a in zip(*parts)) if len(parts) > 1 else parts[0]
@@ -432,13 +430,13 @@ def _faces(scene: Scene, cam: Camera, near: float, unit: float, shading: str) ->
     return b.pack()
 
 
-def _shadows(scene: Scene, cam: Camera, near: float, unit: float) -> Polygons | None:
+def _shadows(scene: Scene, cam: Camera, near: float, w: World) -> Polygons | None:
     """Each cube's shadow polygon on the ground (pipeline.ground_shadow_polygon), projected."""
     g, light = scene.ground, scene.light
     if g is None or light is None or not scene.cubes or cam.eye[2] <= 0 or light.position[2] <= 0:
         return None
     b = _PolygonBuilder(cam, near)
-    for group in world(scene, unit).shadow_polygons:
+    for group in w.shadow_polygons:
         b.add_batch(*group)
     return b.pack() if len(b) else None
 
@@ -447,17 +445,17 @@ def _shadows(scene: Scene, cam: Camera, near: float, unit: float) -> Polygons | 
 _MARKER = np.array([[-1, 0, 1, 0], [0, -1, 0, 1], [-1, -1, 1, 1], [-1, 1, 1, -1]], dtype=np.float64)
 
 
-def _segments(scene: Scene, cam: Camera, near: float, unit: float) -> Segments:
+def _segments(scene: Scene, cam: Camera, near: float, w: World) -> Segments:
     """Axes (x red, y green, z blue), ray casts light -> top vertex -> shadow point (green)
     and the light marker, clipped to the near plane and projected."""
     A, B, cols = [], [], []
     if scene.axes is not None:
         A.append(np.zeros((3, 3)))
-        B.append(np.eye(3) * scene.axes.length / unit)
+        B.append(np.eye(3) * scene.axes.length / w.unit)
         cols.append(AXIS_COLORS)
-    Ps = None if scene.light is None else np.asarray(scene.light.position) / unit
+    Ps = w.Ps
     if scene.rays is not None and Ps is not None and scene.cubes:
-        top, R, casts = world(scene, unit).top_shadow_points
+        top, R, casts = w.top_shadow_points
         A += [np.broadcast_to(Ps, top.shape), top[casts]]   # light -> vertex, vertex -> shadow
         B += [top, R[casts]]
         cols.append(np.tile(RAY_COLOR, (len(top) + int(casts.sum()), 1)))
@@ -485,21 +483,23 @@ def _segments(scene: Scene, cam: Camera, near: float, unit: float) -> Segments:
 
 
 def setup_camera(scene: Scene, size: tuple[int, int] | None = None,
-                 scale: float | None = None) -> tuple[Camera, float, float]:
-    """The camera of `scene` with its screen scale (given, or fitted), the length unit and
-    the near plane (normalised units); size and scale override the scene's screen."""
+                 scale: float | None = None) -> tuple[Camera, World, float]:
+    """The camera of `scene` with its screen scale (given, or fitted), the scene's
+    :class:`World` (its ``unit`` the length unit) and the near plane (normalised units);
+    size and scale override the scene's screen."""
     unit = pl.length_unit(scene)
+    w = world(scene, unit)
     cam = Camera(scene, unit)
     if size is not None:
         cam.W, cam.H = size
-    near = near_plane(scene, cam, unit)
+    near = near_plane(scene, cam, w)
     if scale is not None:
         cam.scale = scale
     elif scene.screen.scale is not None:
         cam.scale = scene.screen.scale
     else:
-        cam.scale = fit_scale(cam.viewer(_fit_points(scene, unit)), cam, near)
-    return cam, unit, frustum_near(near, cam)
+        cam.scale = fit_scale(cam.viewer(_fit_points(scene, w)), cam, near)
+    return cam, w, frustum_near(near, cam)
 
 
 def build(scene: Scene, shading: str = "bilinear", size: tuple[int, int] | None = None,
@@ -507,15 +507,14 @@ def build(scene: Scene, shading: str = "bilinear", size: tuple[int, int] | None 
     """All screen-space primitives of `scene`, with the diffuse values `shading` needs
     (see _faces); size and scale override the screen (supersampling renders the same view
     on a finer grid)."""
-    cam, unit, near = setup_camera(scene, size, scale)
+    cam, w, near = setup_camera(scene, size, scale)
     ray0, ray_u, ray_v = cam.pixel_rays()
-    w = world(scene, unit)
     empty = Segments(*(np.empty(0),) * 4, np.empty((0, 3), np.uint8))
     return FrameGeometry(
-        width=cam.W, height=cam.H, scale=cam.scale, unit=unit, near=near, T=cam.T_world,
-        faces=_faces(scene, cam, near, unit, shading),
-        shadows=_shadows(scene, cam, near, unit),
-        lines=_segments(scene, cam, near, unit) if with_lines else empty,
-        eye=cam.eye, light=None if scene.light is None else np.asarray(scene.light.position) / unit,
+        width=cam.W, height=cam.H, scale=cam.scale, unit=w.unit, near=near, T=cam.T_world,
+        faces=_faces(scene, cam, near, w, shading),
+        shadows=_shadows(scene, cam, near, w),
+        lines=_segments(scene, cam, near, w) if with_lines else empty,
+        eye=cam.eye, light=None if w.Ps is None else w.Ps.copy(),
         box_lo=w.lo.copy(), box_hi=w.hi.copy(),   # the frame's own (the kernels take writable arrays)
         ray0=ray0, ray_u=ray_u, ray_v=ray_v)
