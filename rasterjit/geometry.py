@@ -99,6 +99,7 @@ class FrameGeometry:
     light: np.ndarray | None  # normalised
     box_lo: np.ndarray  # (n_cubes, 3) cube minimum corners, normalised
     box_hi: np.ndarray  # (n_cubes, 3) cube maximum corners, normalised
+    refl: np.ndarray    # (n_cubes + 1, 3) reflectivity K by Frame id (0 the ground)
     ray0: np.ndarray    # world direction of the ray through (u, v): ray0 + ray_u u + ray_v v
     ray_u: np.ndarray
     ray_v: np.ndarray
@@ -235,14 +236,6 @@ class _PolygonBuilder:
         self.cam, self.near = cam, near
         self.blocks: list[tuple] = []
 
-    def add(self, pw: np.ndarray, normal, refl, poly_id: int, vI: np.ndarray | None = None,
-            value=None) -> None:
-        """Add the world polygon pw (n, 3) (already known to face the camera), with optional
-        diffuse factors at its vertices (vI) or one for the whole face (value)."""
-        self.add_batch(pw[None], np.asarray(normal, float)[None], np.asarray(refl, float)[None],
-                       np.array([poly_id]), None if vI is None else vI[None],
-                       None if value is None else np.asarray(value, float)[None])
-
     def add_batch(self, pw: np.ndarray, normal: np.ndarray, refl: np.ndarray, ids: np.ndarray,
                   vI: np.ndarray | None = None, value: np.ndarray | None = None) -> None:
         """Add m polygons of k vertices each: pw (m, k, 3), normal and refl (m, 3), ids (m,),
@@ -350,7 +343,12 @@ class World:
         n = len(cubes)
         self.lo = _frozen(np.array([c.corner for c in cubes], dtype=np.float64).reshape(n, 3) / unit)
         self.hi = _frozen(np.array([c.far_corner for c in cubes], dtype=np.float64).reshape(n, 3) / unit)
-        self.K = _frozen(np.array([c.reflectivity for c in cubes], dtype=np.float64).reshape(n, 3))
+        # reflectivity by Frame id: 0 the ground (black without one), k the k-th cube
+        K = np.zeros((n + 1, 3))
+        if ground is not None:
+            K[0] = ground.reflectivity
+        K[1:] = np.array([c.reflectivity for c in cubes], dtype=np.float64).reshape(n, 3)
+        self.K = _frozen(K)
         self.Ps = None if light is None else _frozen(np.asarray(light.position) / unit)
 
     @functools.cached_property
@@ -368,7 +366,7 @@ class World:
         _PolygonBuilder.add_batch; needs a light and a ground."""
         square = pl.ground_corners(self.ground)[:, :2] / self.unit
         pts, counts = pl.ground_shadow_hulls(self.lo, self.hi, self.Ps, square)
-        K = np.asarray(self.ground.reflectivity, dtype=np.float64)
+        K = self.K[0]   # the ground's
         groups = []
         for k in np.unique(counts[counts >= 3]).tolist():
             same = pts[counts == k, :k]                                         # (m, k, 2)
@@ -405,18 +403,19 @@ def _faces(scene: Scene, cam: Camera, near: float, w: World, shading: str) -> Po
 
     parts = []   # (pw (m, 4, 3), normal, refl, ids): the cubes' front faces, the ground
     if scene.cubes:
-        lo, hi, K = w.lo, w.hi, w.K
+        lo, hi = w.lo, w.hi
         gap = np.maximum(np.maximum(lo - cam.eye, 0.0), cam.eye - hi)
         order = np.argsort(np.sum(gap * gap, axis=1), kind="stable")
         verts = _box_vertices(lo[order], hi[order])                             # (n, 8, 3)
         quads = verts[:, pl.FACE_CORNERS]                                        # (n, 6, 4, 3)
         front = np.einsum("nfd,fd->nf", cam.eye - quads[:, :, 0], pl.FACE_NORMALS) > 0.0
         ci, fi = np.nonzero(front)
-        parts.append((quads[ci, fi], pl.FACE_NORMALS[fi], K[order[ci]], order[ci] + 1))
+        ids = order[ci] + 1
+        parts.append((quads[ci, fi], pl.FACE_NORMALS[fi], w.K[ids], ids))
     g = scene.ground
     if g is not None and cam.eye[2] > 0:
         parts.append(((pl.ground_corners(g) / w.unit)[None], pl.GROUND_NORMAL[None],
-                      np.asarray(g.reflectivity, float)[None], np.array([0])))
+                      w.K[:1], np.array([0])))
     if parts:   # one batch: the ground is a quad like the faces
         pw, n, K, ids = (np.concatenate(a) for a in zip(*parts)) if len(parts) > 1 else parts[0]
         m, k = pw.shape[:2]
@@ -516,5 +515,6 @@ def build(scene: Scene, shading: str = "bilinear", size: tuple[int, int] | None 
         shadows=_shadows(scene, cam, near, w),
         lines=_segments(scene, cam, near, w) if with_lines else empty,
         eye=cam.eye, light=None if w.Ps is None else w.Ps.copy(),
-        box_lo=w.lo.copy(), box_hi=w.hi.copy(),   # the frame's own (the kernels take writable arrays)
+        # the frame's own copies: the kernels take writable arrays
+        box_lo=w.lo.copy(), box_hi=w.hi.copy(), refl=w.K.copy(),
         ray0=ray0, ray_u=ray_u, ray_v=ray_v)

@@ -133,7 +133,7 @@ def render(scene: Scene, shading: str = "bilinear", *, precision: str = "float64
                                     abs(g.ray0).max()) > FLOAT32_LIMIT:
             raise SceneError("precision='float32' cannot resolve a field of view this close to 180 "
                              "degrees (the pixel rays leave float32's range); use precision='float64'")
-        K = _reflectivity(scene, ft)
+        K = g.refl.astype(ft)   # reflectivity by Frame id
         centre = _rasterize(scene, g, shading, shadows, K, ft, stages)
         rgb = buffers.empty((H, W, 3), np.uint8)   # _post or resolve writes every pixel
         if samples == 1 or not len(g.faces):  # nothing to anti-alias without surfaces
@@ -161,16 +161,6 @@ def _workers() -> int:
     """How many row sets the raster and levels kernels deal the rows into: one a thread
     (worker t has rows t, t + workers, ... and its own row buffers)."""
     return numba.get_num_threads()
-
-
-def _reflectivity(scene: Scene, ft) -> np.ndarray:
-    """K by Frame id (ids + 0: the ground, k: the k-th cube), in precision ft."""
-    K = np.zeros((len(scene.cubes) + 1, 3), dtype=ft)
-    if scene.ground is not None:
-        K[0] = scene.ground.reflectivity
-    if scene.cubes:
-        K[1:] = [cube.reflectivity for cube in scene.cubes]
-    return K
 
 
 def _float_arrays(p: _Pass, K: np.ndarray, unit: float) -> tuple[np.ndarray, np.ndarray]:
@@ -241,7 +231,7 @@ def _index_type(n: int):
 def _rasterize(scene: Scene, g: geometry.FrameGeometry, shading: str, shadows: str,
                K: np.ndarray, ft, stages: list[str]) -> _Pass:
     """Visibility, diffuse shading and shadows of every sample, and the intensity range, in
-    one kernel (K: reflectivity by id, from _reflectivity)."""
+    one kernel (K: reflectivity by Frame id, FrameGeometry.refl in ft)."""
     H, W = g.height, g.width
     f = g.faces
     if not len(f):

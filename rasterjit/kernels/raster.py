@@ -15,8 +15,8 @@ Depth is 1/z_v, affine on the screen: ``plane[f] = (A, B, C)`` with 1/z = A u + 
 larger is nearer.
 
 Row by row, in cache: :func:`rasterize` keeps each row's depth and shade in row buffers and
-writes out only the index of the visible polygon (``face``, 4 bytes a pixel), the shadow
-mask and the shades of the surface pixels; it shades the row's visible pixels once, after
+writes out only the index of the visible polygon (``face``, 2 bytes a pixel, 4 when the
+polygons need int32), the shadow mask and the shades of the surface pixels; it shades the row's visible pixels once, after
 the depth test, fills the row's shadows and widens the frame's intensity range, so no pass
 reads the frame back for them.  Every row is written from its row buffer whole (byte
 stores straight to memory that is not in cache wait on every cache line), so the buffers
