@@ -61,7 +61,7 @@ class _Pass:
 
     def ids(self) -> np.ndarray:
         ids = buffers.empty(self.face.shape, np.int32)
-        kernels.ids_of(self.face, self.poly_id, ids)
+        _kernel(kernels.ids_of)(self.face, self.poly_id, ids)
         return ids
 
 
@@ -145,16 +145,22 @@ def render(scene: Scene, shading: str = "bilinear", *, precision: str = "float64
             fine = _rasterize(scene, gs, shading, shadows, K, ft, stages)
             fine_rgb = buffers.empty((n * H, n * W, 3), np.uint8)
             i_range = _post(scene, gs, fine, fine_rgb, K, ft, stages)
-            kernels.resolve(fine_rgb, n, rgb)
+            _kernel(kernels.resolve)(fine_rgb, n, rgb)
             stages.append("resolve")
         if len(g.lines):
             ln = g.lines
-            draw = kernels.draw_lines_wu if lines == "wu" else kernels.draw_lines
+            draw = _kernel(kernels.draw_lines_wu if lines == "wu" else kernels.draw_lines)
             draw(rgb, ln.x0, ln.y0, ln.x1, ln.y1, ln.colors)
             stages.append("draw_lines_wu" if lines == "wu" else "draw_lines")
     return Frame(rgb=rgb, shadow=centre.shadow, scale=g.scale, intensity_range=i_range,
                  shading=shading, stages=tuple(dict.fromkeys(stages)), make_ids=centre.ids,
                  make_arrays=lambda: _float_arrays(centre, K, g.unit))
+
+
+def _kernel(kernel):
+    """A parallel kernel, or its serial twin when the frame runs on one thread (no thread
+    pool to wake; see kernels._config.parallel_kernel)."""
+    return kernel.serial if numba.get_num_threads() == 1 else kernel
 
 
 def _workers() -> int:
@@ -168,7 +174,7 @@ def _float_arrays(p: _Pass, K: np.ndarray, unit: float) -> tuple[np.ndarray, np.
     H, W = p.face.shape
     intensity = buffers.empty((H, W, 3), np.float64)
     depth = buffers.empty((H, W), np.float64)
-    kernels.finish(p.face, p.shade, p.polygons[3], p.poly_id, p.mode != kernels.IDS, K,
+    _kernel(kernels.finish)(p.face, p.shade, p.polygons[3], p.poly_id, p.mode != kernels.IDS, K,
                    1.0 / unit ** 2, unit, intensity, depth, K.dtype.type)
     return intensity, depth
 
@@ -254,7 +260,7 @@ def _rasterize(scene: Scene, g: geometry.FrameGeometry, shading: str, shadows: s
     shadow = buffers.empty((H, W), np.bool_)
     shade = buffers.empty((H, W), ft)
     vx, vy, plane = _cast(ft, f.vx, f.vy, f.plane)
-    lo, hi = kernels.rasterize(face, shadow, shade, vx, vy, f.start, f.r0, f.r1, plane, f.poly_id,
+    lo, hi = _kernel(kernels.rasterize)(face, shadow, shade, vx, vy, f.start, f.r0, f.r1, plane, f.poly_id,
                                mode, sp, shadow_mode, spoly, boxes, K, ft, _workers())
     stages.append(_STAGE[shading] if lit else "raster_ids")
     if shadow_mode != kernels.NO_SHADOWS:
@@ -280,7 +286,7 @@ def _post(scene: Scene, g: geometry.FrameGeometry, p: _Pass, rgb: np.ndarray,
     if not lo <= hi:  # surfaces were set up but none covers a sample
         rgb.fill(0)
         return (math.nan, math.nan)
-    kernels.to_levels(p.face, p.shade, p.poly_id, K, lo, hi, float(scene.screen.floor), rgb, ft,
+    _kernel(kernels.to_levels)(p.face, p.shade, p.poly_id, K, lo, hi, float(scene.screen.floor), rgb, ft,
                       _workers())
     stages.append("post")
     return (lo / g.unit ** 2, hi / g.unit ** 2)

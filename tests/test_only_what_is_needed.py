@@ -35,21 +35,33 @@ import rasterjit.kernels as K
 job = json.loads(sys.argv[1])
 frame = rj.render(rj.scene_from_dict(job["scene"]), **job["options"])
 kernels = {name: obj for name, obj in vars(K).items() if isinstance(obj, numba.core.dispatcher.Dispatcher)}
-print(json.dumps({"signatures": {name: len(k.signatures) for name, k in sorted(kernels.items())},
+twins = {name: k.serial for name, k in kernels.items() if hasattr(k, "serial")}
+print(json.dumps({"signatures": {name: len(k.signatures) + (len(twins[name].signatures) if name in twins else 0)
+                                 for name, k in sorted(kernels.items())},
+                  "parallel": {name: len(k.signatures) for name, k in twins.items() if len(kernels[name].signatures)},
+                  "serial": {name: len(k.signatures) for name, k in twins.items() if len(k.signatures)},
                   "stages": list(frame.stages)}))
 """
 
 
-def compiled(tmp_path: Path, scene: dict, **options) -> tuple[dict[str, int], list[str]]:
-    """Render in a fresh subprocess with an empty NUMBA_CACHE_DIR; (signatures, stages)."""
+def probe(tmp_path: Path, scene: dict, **options) -> dict:
+    """Render in a fresh subprocess with an empty NUMBA_CACHE_DIR; the probe's report:
+    signatures (both builds of a kernel together), parallel and serial (the compiled
+    builds of the parallel kernels), stages."""
     cache = tmp_path / "numba-cache"
     cache.mkdir(parents=True, exist_ok=True)
     assert not any(cache.iterdir())
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(cache))
+    # two threads whatever the machine, so that threads=2 exists
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(cache), NUMBA_NUM_THREADS="2")
     r = subprocess.run([sys.executable, "-c", PROBE, json.dumps({"scene": scene, "options": options})],
                        cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-3000:]
-    out = json.loads(r.stdout.strip().splitlines()[-1])
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+def compiled(tmp_path: Path, scene: dict, **options) -> tuple[dict[str, int], list[str]]:
+    """(signatures, stages) of a render in a fresh subprocess (see probe)."""
+    out = probe(tmp_path, scene, **options)
     return out["signatures"], out["stages"]
 
 
@@ -105,6 +117,22 @@ def test_the_full_scene_compiles_what_it_uses_once(tmp_path):
     assert not used(sig) & {"draw_lines_wu", "resolve", "finish", "ids_of", "fill_flat"}
     assert all(n <= 1 for n in sig.values()), sig
     assert stages[:2] == ["raster_gouraud", "fill_shadow"]
+
+
+def test_a_frame_on_one_thread_compiles_only_the_serial_kernels(tmp_path):
+    """An LCD-sized frame runs on one thread: the serial twins, no parallel build (the
+    first frame with an empty cache is seconds sooner; no thread pool is started)."""
+    out = probe(tmp_path, FULL)
+    assert out["parallel"] == {}, out
+    assert set(out["serial"]) == {"rasterize", "to_levels", "draw_lines"}, out
+    out = probe(tmp_path / "one", dict(FULL, screen={"width": 640, "height": 480}), threads=1)
+    assert out["parallel"] == {} and "rasterize" in out["serial"], out
+
+
+def test_a_frame_on_two_threads_compiles_only_the_parallel_kernels(tmp_path):
+    out = probe(tmp_path, FULL, threads=2)
+    assert out["serial"] == {}, out
+    assert set(out["parallel"]) == {"rasterize", "to_levels", "draw_lines"}, out
 
 
 # ---------------------------------------------------------------------------

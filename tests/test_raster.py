@@ -305,6 +305,39 @@ def test_every_worker_count_gives_the_same_frame(monkeypatch, shading, shadows):
         assert f.intensity_range == frames[1].intensity_range
 
 
+@pytest.mark.parametrize("samples, lines", [(1, "bresenham"), (4, "wu")])
+@pytest.mark.parametrize("shadows", ["polygon", "exact"])
+@pytest.mark.parametrize("shading", ["flat", "bilinear", "perspective", "exact"])
+def test_the_serial_twins_give_the_parallel_kernels_frame(monkeypatch, shading, shadows, samples,
+                                                          lines):
+    """A frame on one thread runs the kernels' serial twins (kernels._config.parallel_kernel),
+    on more the parallel builds: every kernel render() runs (raster, levels, resolve, lines,
+    and the Frame's ids, intensity and depth) gives the same frame in both builds."""
+    render_mod = importlib.import_module("rasterjit.render")
+    s = dataclasses.replace(rj.demo_scene().with_size(41, 23), rays=rj.Rays())
+    frames = {}
+    for build, pick in (("serial", lambda k: k.serial), ("parallel", lambda k: k)):
+        monkeypatch.setattr(render_mod, "_kernel", pick)
+        f = rj.render(s, shading, shadows=shadows, samples=samples, lines=lines)
+        frames[build] = f, {n: getattr(f, n) for n in ("rgb", "ids", "shadow", "intensity", "depth")}
+    (fs, serial), (fp, parallel) = frames["serial"], frames["parallel"]
+    assert serial["shadow"].any() and (serial["ids"] == 0).any()
+    for name in serial:
+        np.testing.assert_array_equal(serial[name], parallel[name], err_msg=name)
+    assert fs.intensity_range == fp.intensity_range
+    assert fs.stages == fp.stages
+
+
+def test_every_parallel_kernel_has_a_serial_twin_of_its_own_name():
+    """The twins' cache files are named after the function: a twin under the kernel's own
+    name would share (and overwrite) the parallel build's."""
+    for name in rj.kernels.__all__:
+        k = getattr(rj.kernels, name)
+        assert k.serial.py_func.__qualname__ == name + "_serial"
+        assert k.serial.py_func.__code__ is k.py_func.__code__
+        assert not k.serial.targetoptions.get("parallel")
+
+
 def test_shared_world_geometry_follows_every_change_of_light_cubes_and_ground():
     """geometry.world shares the camera-independent set-up (shadow polygons, ray casts)
     between frames of scenes with the same cubes, light and ground: a frame after a change

@@ -1,8 +1,11 @@
-"""Compilation flags shared by the kernels.
+"""Compilation flags shared by the kernels, and the decorator of the parallel kernels.
 
 Numba does not bounds-check inside prange loops, so under ``NUMBA_BOUNDSCHECK=1`` (the
 tests' checked run) the kernels compile serially and uncached: every index is checked and
 no checked build ever lands in the cache that production runs load."""
+import types
+
+from numba import njit
 from numba.core import config
 
 BOUNDSCHECK = bool(config.BOUNDSCHECK)
@@ -17,3 +20,22 @@ STRIPES = 64
 #: hands the kernels no zero divisor, and Python's model tests every divisor for zero, a
 #: branch that keeps the pixel loops from being vectorised.
 ERRORS = "numpy"
+
+
+def parallel_kernel(**flags):
+    """``njit(parallel=PARALLEL, cache=CACHE, **flags)`` for a kernel with a prange loop, with
+    its serial twin at ``.serial``: the same code compiled without parallel=True (prange runs
+    as range), for frames rendered on one thread.  The twin needs no thread pool and
+    compiles in about two thirds of the time (Numba builds no gufunc for the loop), so a
+    first LCD-sized frame with an empty cache is ready seconds sooner.  The twin is a copy
+    of the function under the name ``<name>_serial``: Numba's cache files are named after
+    the function, and the two builds of one function would share (and overwrite) them."""
+    def wrap(fn):
+        kernel = njit(parallel=PARALLEL, cache=CACHE, **flags)(fn)
+        twin = types.FunctionType(fn.__code__, fn.__globals__, fn.__name__ + "_serial",
+                                  fn.__defaults__, fn.__closure__)
+        twin.__qualname__ = fn.__qualname__ + "_serial"
+        twin.__module__, twin.__doc__ = fn.__module__, fn.__doc__
+        kernel.serial = njit(cache=CACHE, **flags)(twin)
+        return kernel
+    return wrap

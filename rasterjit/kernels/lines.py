@@ -19,7 +19,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from ._config import CACHE, PARALLEL
+from ._config import CACHE, parallel_kernel
 
 
 @njit(cache=CACHE, inline="always")
@@ -150,7 +150,7 @@ def _bands(H):
     return min(H, BANDS)
 
 
-@njit(parallel=PARALLEL, cache=CACHE)
+@parallel_kernel()
 def draw_lines(rgb, x0, y0, x1, y1, colors):
     """Draw segments (x0, y0) -> (x1, y1) (screen pixels, centres at +0.5) into the
     (H, W, 3) uint8 image with colours (n, 3) uint8; later segments over earlier ones.
@@ -174,7 +174,7 @@ def draw_lines(rgb, x0, y0, x1, y1, colors):
                 _put(rgb, k, int(b), x_major, c0, c1, c2)
 
 
-@njit(parallel=PARALLEL, cache=CACHE)
+@parallel_kernel()
 def draw_lines_wu(rgb, x0, y0, x1, y1, colors):
     """Anti-aliased segments (Xiaolin Wu): at every major-axis pixel k the exact line's
     minor coordinate b splits its coverage between pixels floor(b) and floor(b) + 1

@@ -8,11 +8,11 @@ import numpy as np
 from numba import njit, prange
 from numba import uint64 as U
 
-from ._config import CACHE, ERRORS, PARALLEL, STRIPES
+from ._config import CACHE, ERRORS, STRIPES, parallel_kernel
 from .raster import copy_into, depth_row, row_runs
 
 
-@njit(parallel=PARALLEL, cache=CACHE, error_model=ERRORS)
+@parallel_kernel(error_model=ERRORS)
 def to_levels(face, shade, poly_id, K, i_min, i_max, floor, rgb, ft, workers):
     """L = floor + (255 - floor)(I - I_min)/(I_max - I_min), rounded, with I_c = K[id, c] shade
     on surface pixels, in precision ft; background pixels (face < 0) black.  ``face`` and
@@ -107,7 +107,7 @@ def _level(L):
     return np.uint8(L)
 
 
-@njit(parallel=PARALLEL, cache=CACHE, error_model=ERRORS)
+@parallel_kernel(error_model=ERRORS)
 def resolve(samples, n, rgb):
     """rgb (H, W, 3) = the rounded mean of each pixel's n x n block of samples (nH, nW, 3)."""
     H, W = rgb.shape[0], rgb.shape[1]
@@ -123,7 +123,7 @@ def resolve(samples, n, rgb):
                     rgb[row, col, c] = np.uint8(math.floor(s * inv + 0.5))
 
 
-@njit(parallel=PARALLEL, cache=CACHE, error_model=ERRORS)
+@parallel_kernel(error_model=ERRORS)
 def finish(face, shade, plane, poly_id, lit, K, inv_unit2, unit, out_intensity, out_depth, ft):
     """The Frame's float arrays from a pass's buffers, in one pass: the raw diffuse value
     I_c = K[id, c] shade (in ft) / unit^2 in float64 world units (0 on surfaces without a
@@ -149,7 +149,7 @@ def finish(face, shade, plane, poly_id, lit, K, inv_unit2, unit, out_intensity, 
                                                   if lit else 0.0)
 
 
-@njit(parallel=PARALLEL, cache=CACHE, error_model=ERRORS)
+@parallel_kernel(error_model=ERRORS)
 def ids_of(face, poly_id, out_ids):
     """Frame.ids from a pass's ``face`` buffer: poly_id of the visible polygon, -1 on
     background."""

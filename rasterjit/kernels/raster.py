@@ -36,7 +36,7 @@ import numpy as np
 from numba import njit, prange
 from numba import uint64 as U
 
-from ._config import CACHE, ERRORS, PARALLEL, STRIPES
+from ._config import CACHE, ERRORS, STRIPES, parallel_kernel
 
 #: Largest diffuse value a kernel writes (normalised units): a light on the surface itself.
 I_LIMIT = 1e30
@@ -349,7 +349,7 @@ def _store_surface(out, shr, rs, rf, n_runs):
             copy_into(out, rs[k], shr, rs[k], rs[k + 1] - rs[k])
 
 
-@njit(parallel=PARALLEL, cache=CACHE, error_model=ERRORS)
+@parallel_kernel(error_model=ERRORS)
 def rasterize(face, shadow, shade, vx, vy, start, r0, r1, plane, poly_id, mode, sp,
               shadow_mode, spoly, boxes, K, ft, workers):
     """Visibility, diffuse shading, shadows and the frame's intensity range in one pass over
@@ -445,7 +445,7 @@ def _segment_hits_box(px, py, pz, dx, dy, dz, lo, hi, k, t_min, t_max):
 PATTERN = 64
 
 
-@njit(parallel=PARALLEL, cache=CACHE, error_model=ERRORS)
+@parallel_kernel(error_model=ERRORS)
 def fill_flat(rgb, vx, vy, start, colors):
     """Flat-colour fill of convex polygons into a C-contiguous (H, W, 3) uint8 image, later
     polygons over earlier ones; the same fill rule as every kernel here.  Coordinates may be
