@@ -127,7 +127,12 @@ class Camera:
         """Viewer (z_v > 0) -> pixel coordinates (u, v): pipeline.to_screen(perspective(pv,
         D)) with the same roundings (x_p = (D x_v) / z_v, u = W/2 + s x_p, v = H/2 + (-s) y_p,
         negation being exact) in fewer array operations."""
-        pp = self.D * pv[..., :2] / pv[..., 2:3]
+        # a point at z_v ~ 1e-310 in front of the camera (an eye a subnormal distance from the
+        # origin, where the axes start, or beside the light) lands at +-inf: segments with
+        # such an end are skipped by the line kernels (scene validation keeps every surface
+        # far enough from the eye that polygons never get here)
+        with np.errstate(over="ignore"):
+            pp = self.D * pv[..., :2] / pv[..., 2:3]
         return pp * np.array([self.scale, -self.scale]) + np.array([self.W / 2.0, self.H / 2.0])
 
     def depth_plane(self, n_world: np.ndarray, p_world: np.ndarray) -> np.ndarray:
@@ -182,7 +187,8 @@ def fit_scale(points_v: np.ndarray, cam: Camera, near: float) -> float:
     pv = points_v[points_v[:, 2] > near]
     if len(pv) == 0:
         return 1.0
-    pp = np.abs(pl.perspective(pv, cam.D))
+    with np.errstate(over="ignore"):   # a point at z_v ~ 1e-300 projects to inf: no fit
+        pp = np.abs(pl.perspective(pv, cam.D))
     ext_x, ext_y = float(pp[:, 0].max()), float(pp[:, 1].max())
     cand = []
     if ext_x > 0:

@@ -806,6 +806,7 @@ def any_scene(draw):
         rays=draw(st.one_of(st.none(), st.just(rj.Rays()))))
 
 
+@pytest.mark.filterwarnings("error::RuntimeWarning")   # no overflow or NaN warning escapes render()
 @settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
 @given(data=st.data(), shading=st.sampled_from(SHADINGS), precision=st.sampled_from(PRECISIONS),
        samples=st.sampled_from(OPTIONS["samples"]), lines=st.sampled_from(OPTIONS["lines"]),
