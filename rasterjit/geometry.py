@@ -34,14 +34,24 @@ FIT_MARGIN = 0.9
 
 
 @dataclass
-class Polygons:
-    """Convex screen polygons as structure-of-arrays (see rasterjit.kernels.raster)."""
+class Outlines:
+    """Convex screen polygons as structure-of-arrays (see rasterjit.kernels.raster), their
+    outlines only: what the shadow fill reads."""
 
     vx: np.ndarray          # (nv,) screen u of every vertex
     vy: np.ndarray          # (nv,) screen v
     start: np.ndarray       # (n + 1,) polygon f owns vertices start[f]:start[f+1]
     r0: np.ndarray          # (n,) first row it may cover
     r1: np.ndarray          # (n,) one past the last row
+
+    def __len__(self) -> int:
+        return len(self.r0)
+
+
+@dataclass
+class Polygons(Outlines):
+    """Convex screen polygons with what the raster kernel needs to shade them."""
+
     plane: np.ndarray       # (n, 3) 1/z_v = A u + B v + C (normalised units)
     poly_id: np.ndarray     # (n,) value for Frame.ids: 0 ground, k cube
     vI: np.ndarray          # (nv,) diffuse factor cos(phi)/|r|^2 at each vertex (normalised)
@@ -52,9 +62,6 @@ class Polygons:
     normal: np.ndarray      # (n, 3) outward world normal
     refl: np.ndarray        # (n, 3) reflectivity K
     anchor: np.ndarray      # (n, 3) a world point of the face's plane (its first corner)
-
-    def __len__(self) -> int:
-        return len(self.poly_id)
 
     def subset(self, keep: np.ndarray) -> "Polygons":
         """The polygons where keep (n,) is True."""
@@ -93,7 +100,7 @@ class FrameGeometry:
     near: float         # near plane, normalised units
     T: np.ndarray       # world-to-viewer matrix in world units
     faces: Polygons
-    shadows: Polygons | None
+    shadows: Outlines | None  # the cubes' shadow polygons on the ground (when asked for)
     lines: Segments
     eye: np.ndarray     # normalised
     light: np.ndarray | None  # normalised
@@ -236,34 +243,41 @@ def _meets_screen(lo, hi, W: int, H: int):
 
 
 class _PolygonBuilder:
-    """Collects clipped, projected polygons in blocks and packs them for the kernels."""
+    """Collects clipped, projected polygons in blocks and packs them for the kernels: with
+    their attributes (:class:`Polygons`) or, when ``outline``, as :class:`Outlines` (no
+    per-vertex attributes, depth planes or per-polygon arrays are computed)."""
 
-    def __init__(self, cam: Camera, near: float):
-        self.cam, self.near = cam, near
+    def __init__(self, cam: Camera, near: float, outline: bool = False):
+        self.cam, self.near, self.outline = cam, near, outline
         self.blocks: list[tuple] = []
 
-    def add_batch(self, pw: np.ndarray, normal: np.ndarray, refl: np.ndarray, ids: np.ndarray,
+    def add_batch(self, pw: np.ndarray, normal: np.ndarray | None = None,
+                  refl: np.ndarray | None = None, ids: np.ndarray | None = None,
                   vI: np.ndarray | None = None, value: np.ndarray | None = None) -> None:
-        """Add m polygons of k vertices each: pw (m, k, 3), normal and refl (m, 3), ids (m,),
-        vI (m, k) or None, value (m,) or None.  Polygons crossing the near plane are
-        clipped one by one; the rest are projected together."""
+        """Add m polygons of k vertices each: pw (m, k, 3); unless outline, normal and refl
+        (m, 3), ids (m,), vI (m, k) or None, value (m,) or None.  Polygons crossing the near
+        plane are clipped one by one; the rest are projected together."""
         m, k = pw.shape[:2]
         if m == 0:
             return
-        vI = np.zeros((m, k)) if vI is None else vI
-        value = np.zeros(m) if value is None else value
+        if self.outline:
+            va, rest = np.empty((m, k, 0)), ()
+        else:
+            va = (np.zeros((m, k)) if vI is None else vI)[:, :, None]
+            rest = (normal, refl, pw[:, 0], ids, np.zeros(m) if value is None else value)
         pv = self.cam.viewer(pw)
         zmin = pv[:, :, 2].min(axis=1)
         for i in np.flatnonzero(zmin < self.near):
-            cpv, cvI = pl.clip_polygon_near(pv[i], vI[i][:, None], self.near)
+            cpv, cva = pl.clip_polygon_near(pv[i], va[i], self.near)
             if len(cpv) >= 3:
-                self._keep(cpv[None], cvI[None, :, 0], pw[i:i + 1, 0], normal[i:i + 1], refl[i:i + 1],
-                           ids[i:i + 1], value[i:i + 1])
+                self._keep(cpv[None], cva[None], [r[i:i + 1] for r in rest])
         ok = zmin >= self.near
-        if ok.any():
-            self._keep(pv[ok], vI[ok], pw[ok, 0], normal[ok], refl[ok], ids[ok], value[ok])
+        if ok.all():
+            self._keep(pv, va, list(rest))
+        elif ok.any():
+            self._keep(pv[ok], va[ok], [r[ok] for r in rest])
 
-    def _keep(self, pv, vI, anchor, normal, refl, ids, value) -> None:
+    def _keep(self, pv: np.ndarray, va: np.ndarray, rest: list[np.ndarray]) -> None:
         """Project polygons (m, k, 3) that are in front of the near plane; keep those on
         screen, clipped to the guard band (see pipeline.clip_polygon_rect)."""
         uv = self.cam.screen(pv)
@@ -272,11 +286,16 @@ class _PolygonBuilder:
         on = _meets_screen(lo.T, hi.T, W, H)
         if not on.any():
             return
-        uv, vI, lo, hi = uv[on], vI[on], lo[on], hi[on]
-        viz = 1.0 / pv[on][:, :, 2]
-        # per vertex: I (screen-linear, bilinear), I/z and 1/z (screen-linear, perspective)
-        attrs = np.stack([vI, vI * viz, viz], axis=2)
-        rest = [normal[on], refl[on], anchor[on], ids[on], value[on]]
+        if not on.all():
+            uv, va, lo, hi, pv = uv[on], va[on], lo[on], hi[on], pv[on]
+            rest = [r[on] for r in rest]
+        if self.outline:
+            attrs = va
+        else:
+            # per vertex: I (screen-linear, bilinear), I/z and 1/z (screen-linear, perspective)
+            vI = va[:, :, 0]
+            viz = 1.0 / pv[:, :, 2]
+            attrs = np.stack([vI, vI * viz, viz], axis=2)
         g = GUARD_BAND * max(W, H)
         box = (-g, -g, W + g, H + g)
         wide = (lo[:, 0] < box[0]) | (lo[:, 1] < box[1]) | (hi[:, 0] > box[2]) | (hi[:, 1] > box[3])
@@ -284,43 +303,48 @@ class _PolygonBuilder:
             cuv, cat = pl.clip_polygon_rect(uv[i], attrs[i], box)
             # the clipped polygon's bounds can leave the screen that the unclipped ones met
             if len(cuv) >= 3 and _meets_screen(cuv.min(axis=0), cuv.max(axis=0), W, H):
-                self._block(cuv[None], cat[None], *(r[i:i + 1] for r in rest))
-        if (~wide).any():
-            self._block(uv[~wide], attrs[~wide], *(r[~wide] for r in rest))
+                self._block(cuv[None], cat[None], [r[i:i + 1] for r in rest])
+        if not wide.any():
+            self._block(uv, attrs, rest)
+        elif not wide.all():
+            narrow = ~wide
+            self._block(uv[narrow], attrs[narrow], [r[narrow] for r in rest])
 
-    def _block(self, uv, attrs, normal, refl, anchor, ids, value) -> None:
+    def _block(self, uv: np.ndarray, attrs: np.ndarray, rest: list[np.ndarray]) -> None:
         m, k = uv.shape[:2]
-        flat = attrs.reshape(m * k, 3)
         self.blocks.append((uv.reshape(m * k, 2), np.full(m, k, dtype=np.int64),
-                            flat[:, 0], flat[:, 1], flat[:, 2],
                             uv[:, :, 1].min(axis=1), uv[:, :, 1].max(axis=1),
-                            normal, refl, anchor, ids, value))
+                            attrs.reshape(m * k, attrs.shape[2]), *rest))
 
     def __len__(self) -> int:
         return sum(len(b[1]) for b in self.blocks)
 
-    def pack(self) -> Polygons:
+    def pack(self) -> Polygons | Outlines:
         cat = (lambda i, shape: np.concatenate([b[i] for b in self.blocks])  # noqa: E731
                if self.blocks else np.empty(shape))
         uv, counts = cat(0, (0, 2)), cat(1, (0,)).astype(np.int64)
-        vI, vIz, viz = cat(2, (0,)), cat(3, (0,)), cat(4, (0,))
-        ylo, yhi = cat(5, (0,)), cat(6, (0,))
-        normal, refl, anchor = cat(7, (0, 3)), cat(8, (0, 3)), cat(9, (0, 3))
-        ids, value = cat(10, (0,)).astype(np.int64), cat(11, (0,))
+        ylo, yhi = cat(2, (0,)), cat(3, (0,))
         n = len(counts)
         start = np.zeros(n + 1, dtype=np.int64)
         np.cumsum(counts, out=start[1:])
-        pscale = 1.0 / np.maximum.reduceat(viz, start[:-1]) if n else np.empty(0)
-        vIz = vIz * np.repeat(pscale, counts)
         H = self.cam.H
         r0 = np.clip(np.ceil(ylo - 0.5), 0, H).astype(np.int64)
         r1 = np.clip(np.ceil(yhi - 0.5), 0, H).astype(np.int64)
+        vx, vy = np.ascontiguousarray(uv[:, 0]), np.ascontiguousarray(uv[:, 1])
+        if self.outline:
+            return Outlines(vx=vx, vy=vy, start=start, r0=r0, r1=r1)
+        attrs = cat(4, (0, 3))
+        vI, vIz, viz = (np.ascontiguousarray(attrs[:, j]) for j in range(3))
+        normal, refl, anchor = cat(5, (0, 3)), cat(6, (0, 3)), cat(7, (0, 3))
+        ids, value = cat(8, (0,)).astype(np.int64), cat(9, (0,))
+        pscale = 1.0 / np.maximum.reduceat(viz, start[:-1]) if n else np.empty(0)
+        vIz = vIz * np.repeat(pscale, counts)
         with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
             plane = self.cam.depth_plane(normal, anchor) if n else np.empty((0, 3))
         polys = Polygons(
-            vx=np.ascontiguousarray(uv[:, 0]), vy=np.ascontiguousarray(uv[:, 1]), start=start,
-            r0=r0, r1=r1, plane=np.ascontiguousarray(plane), poly_id=ids, vI=vI, vIz=vIz,
-            pscale=pscale, viz=viz, value=value, normal=normal, refl=refl, anchor=anchor)
+            vx=vx, vy=vy, start=start, r0=r0, r1=r1, plane=np.ascontiguousarray(plane),
+            poly_id=ids, vI=vI, vIz=vIz, pscale=pscale, viz=viz, value=value, normal=normal,
+            refl=refl, anchor=anchor)
         # a face whose plane passes (all but) through the eye is edge-on: its depth plane is
         # not finite and its image a line that covers no pixel centre
         finite = np.all(np.isfinite(plane), axis=1)
@@ -366,20 +390,16 @@ class World:
         return _frozen(top), _frozen(R), _frozen(casts)
 
     @functools.cached_property
-    def shadow_polygons(self) -> list[tuple[np.ndarray, ...]]:
+    def shadow_polygons(self) -> list[np.ndarray]:
         """Each cube's shadow polygon on the ground square (pipeline.ground_shadow_hulls), as
-        world polygons grouped by vertex count: (pw (m, k, 3), normal, refl, ids) for
-        _PolygonBuilder.add_batch; needs a light and a ground."""
+        world polygons (m, k, 3) grouped by vertex count k; needs a light and a ground."""
         square = pl.ground_corners(self.ground)[:, :2] / self.unit
         pts, counts = pl.ground_shadow_hulls(self.lo, self.hi, self.Ps, square)
-        K = self.K[0]   # the ground's
         groups = []
         for k in np.unique(counts[counts >= 3]).tolist():
             same = pts[counts == k, :k]                                         # (m, k, 2)
-            m = len(same)
             pw = np.concatenate([same, np.zeros(same.shape[:2] + (1,))], axis=2)
-            groups.append(tuple(map(_frozen, (pw, np.tile(pl.GROUND_NORMAL, (m, 1)), np.tile(K, (m, 1)),
-                                              np.zeros(m, np.int64)))))
+            groups.append(_frozen(pw))
         return groups
 
 
@@ -435,14 +455,15 @@ def _faces(scene: Scene, cam: Camera, near: float, w: World, shading: str) -> Po
     return b.pack()
 
 
-def _shadows(scene: Scene, cam: Camera, near: float, w: World) -> Polygons | None:
-    """Each cube's shadow polygon on the ground (pipeline.ground_shadow_polygon), projected."""
+def _shadows(scene: Scene, cam: Camera, near: float, w: World) -> Outlines | None:
+    """Each cube's shadow polygon on the ground (pipeline.ground_shadow_polygon), projected:
+    the outlines the shadow fill needs."""
     g, light = scene.ground, scene.light
     if g is None or light is None or not scene.cubes or cam.eye[2] <= 0 or light.position[2] <= 0:
         return None
-    b = _PolygonBuilder(cam, near)
-    for group in w.shadow_polygons:
-        b.add_batch(*group)
+    b = _PolygonBuilder(cam, near, outline=True)
+    for pw in w.shadow_polygons:
+        b.add_batch(pw)
     return b.pack() if len(b) else None
 
 
@@ -508,17 +529,19 @@ def setup_camera(scene: Scene, size: tuple[int, int] | None = None,
 
 
 def build(scene: Scene, shading: str = "bilinear", size: tuple[int, int] | None = None,
-          scale: float | None = None, with_lines: bool = True) -> FrameGeometry:
+          scale: float | None = None, with_lines: bool = True,
+          with_shadows: bool = True) -> FrameGeometry:
     """All screen-space primitives of `scene`, with the diffuse values `shading` needs
     (see _faces); size and scale override the screen (supersampling renders the same view
-    on a finer grid)."""
+    on a finer grid); with_lines and with_shadows (the shadow polygons on the ground) say
+    whether those are needed."""
     cam, w, near = setup_camera(scene, size, scale)
     ray0, ray_u, ray_v = cam.pixel_rays()
     empty = Segments(*(np.empty(0),) * 4, np.empty((0, 3), np.uint8))
     return FrameGeometry(
         width=cam.W, height=cam.H, scale=cam.scale, unit=w.unit, near=near, T=cam.T_world,
         faces=_faces(scene, cam, near, w, shading),
-        shadows=_shadows(scene, cam, near, w),
+        shadows=_shadows(scene, cam, near, w) if with_shadows else None,
         lines=_segments(scene, cam, near, w) if with_lines else empty,
         eye=cam.eye, light=None if w.Ps is None else w.Ps.copy(),
         # the frame's own copies: the kernels take writable arrays

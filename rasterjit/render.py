@@ -128,7 +128,8 @@ def render(scene: Scene, shading: str = "bilinear", *, precision: str = "float64
     if threads is None and W * H * samples < SMALL_FRAME:
         threads = 1
     with _threads(threads):
-        g = geometry.build(scene, shading)
+        polygon_shadows = shadows == "polygon"   # shadows="exact" casts rays instead
+        g = geometry.build(scene, shading, with_shadows=polygon_shadows)
         if ft is np.float32 and max(abs(g.ray_u).max() * W, abs(g.ray_v).max() * H,
                                     abs(g.ray0).max()) > FLOAT32_LIMIT:
             raise SceneError("precision='float32' cannot resolve a field of view this close to 180 "
@@ -141,7 +142,7 @@ def render(scene: Scene, shading: str = "bilinear", *, precision: str = "float64
         else:
             n = math.isqrt(samples)
             gs = geometry.build(scene, shading, size=(n * W, n * H), scale=n * g.scale,
-                                with_lines=False)
+                                with_lines=False, with_shadows=polygon_shadows)
             fine = _rasterize(scene, gs, shading, shadows, K, ft, stages)
             fine_rgb = buffers.empty((n * H, n * W, 3), np.uint8)
             i_range = _post(scene, gs, fine, fine_rgb, K, ft, stages)

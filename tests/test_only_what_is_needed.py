@@ -175,6 +175,22 @@ def test_a_scene_without_light_has_no_shading_stage():
     assert np.isnan(f.intensity_range).all()
 
 
+@pytest.mark.parametrize("samples", [1, 4])
+def test_shadow_rays_need_no_shadow_polygons(monkeypatch, samples):
+    """shadows="exact" casts a ray a pixel: the shadow polygons on the ground are not
+    projected for it (the seed's method builds them; its fill reads only their outlines)."""
+    projected = []
+    real = geometry._shadows
+    monkeypatch.setattr(geometry, "_shadows", lambda *a: projected.append(1) or real(*a))
+    f = rj.render(_scene(), "exact", shadows="exact", samples=samples)
+    assert "shadow_rays" in f.stages and f.shadow.any()
+    assert projected == []
+    f = rj.render(_scene(), "exact", shadows="polygon", samples=samples)
+    assert "fill_shadow" in f.stages and len(projected) == (1 if samples == 1 else 2)
+    g = geometry.build(_scene())
+    assert type(g.shadows) is geometry.Outlines and len(g.shadows) == 1
+
+
 def test_one_sample_a_pixel_needs_no_resolve():
     assert "resolve" not in rj.render(_scene()).stages
     assert "resolve" in rj.render(_scene(), samples=4).stages
