@@ -133,13 +133,9 @@ class Camera:
     def screen(self, pv: np.ndarray) -> np.ndarray:
         """Viewer (z_v > 0) -> pixel coordinates (u, v): pipeline.to_screen(perspective(pv,
         D)) with the same roundings (x_p = (D x_v) / z_v, u = W/2 + s x_p, v = H/2 + (-s) y_p,
-        negation being exact) in fewer array operations."""
-        # a point at z_v ~ 1e-310 in front of the camera (an eye a subnormal distance from the
-        # origin, where the axes start, or beside the light) lands at +-inf: segments with
-        # such an end are skipped by the line kernels (scene validation keeps every surface
-        # far enough from the eye that polygons never get here)
-        with np.errstate(over="ignore"):
-            pp = self.D * pv[..., :2] / pv[..., 2:3]
+        negation being exact) in fewer array operations.  A point at z_v ~ 1e-310 overflows
+        to +-inf (see build)."""
+        pp = self.D * pv[..., :2] / pv[..., 2:3]
         return pp * np.array([self.scale, -self.scale]) + np.array([self.W / 2.0, self.H / 2.0])
 
     def depth_plane(self, n_world: np.ndarray, p_world: np.ndarray) -> np.ndarray:
@@ -390,6 +386,16 @@ class World:
         return _frozen(top), _frozen(R), _frozen(casts)
 
     @functools.cached_property
+    def ray_casts(self) -> tuple[np.ndarray, np.ndarray]:
+        """The ray casts `rays` draws, as world segments (from (n, 3), to (n, 3)): light ->
+        every top vertex, then vertex -> its shadow point for the vertices that cast one;
+        needs a light."""
+        top, R, casts = self.top_shadow_points
+        a = np.concatenate([np.broadcast_to(self.Ps, top.shape), top[casts]])
+        b = np.concatenate([top, R[casts]])
+        return _frozen(a), _frozen(b)
+
+    @functools.cached_property
     def shadow_polygons(self) -> list[np.ndarray]:
         """Each cube's shadow polygon on the ground square (pipeline.ground_shadow_hulls), as
         world polygons (m, k, 3) grouped by vertex count k; needs a light and a ground."""
@@ -469,6 +475,10 @@ def _shadows(scene: Scene, cam: Camera, near: float, w: World) -> Outlines | Non
 
 #: The light marker: a "+" and an "x" around the light's pixel, as (du0, dv0, du1, dv1).
 _MARKER = np.array([[-1, 0, 1, 0], [0, -1, 0, 1], [-1, -1, 1, 1], [-1, 1, 1, -1]], dtype=np.float64)
+#: Its segments' ends, in pixels from the light's pixel centre: the "+" LIGHT_MARKER long, the
+#: "x" one less; starts at rows 0::2, ends at 1::2.
+_MARKER_ENDS = _MARKER.reshape(-1, 2) * np.repeat([LIGHT_MARKER, LIGHT_MARKER - 1], 4)[:, None]
+_MARKER_COLORS = np.tile(np.array(LIGHT_COLOR, dtype=np.uint8), (4, 1))
 
 
 def _segments(scene: Scene, cam: Camera, near: float, w: World) -> Segments:
@@ -481,29 +491,32 @@ def _segments(scene: Scene, cam: Camera, near: float, w: World) -> Segments:
         cols.append(AXIS_COLORS)
     Ps = w.Ps
     if scene.rays is not None and Ps is not None and scene.cubes:
-        top, R, casts = w.top_shadow_points
-        A += [np.broadcast_to(Ps, top.shape), top[casts]]   # light -> vertex, vertex -> shadow
-        B += [top, R[casts]]
-        cols.append(np.tile(RAY_COLOR, (len(top) + int(casts.sum()), 1)))
+        ra, rb = w.ray_casts
+        A.append(ra)
+        B.append(rb)
+        cols.append(np.broadcast_to(np.array(RAY_COLOR, dtype=np.uint8), ra.shape))
     if A:
         a, b = cam.viewer(np.concatenate(A)), cam.viewer(np.concatenate(B))
         colors = np.concatenate(cols).astype(np.uint8)
         keep = (a[:, 2] >= near) & (b[:, 2] >= near)
-        for i in np.flatnonzero(~keep):  # crossing the near plane (or wholly behind it)
-            clipped = pl.clip_segment_near(a[i], b[i], near)
-            if clipped is not None:
-                a[i], b[i] = clipped
-                keep[i] = True
-        uv0, uv1, colors = cam.screen(a[keep]), cam.screen(b[keep]), colors[keep]
+        if not keep.all():
+            for i in np.flatnonzero(~keep):  # crossing the near plane (or wholly behind it)
+                clipped = pl.clip_segment_near(a[i], b[i], near)
+                if clipped is not None:
+                    a[i], b[i] = clipped
+                    keep[i] = True
+            a, b, colors = a[keep], b[keep], colors[keep]
+        uv0, uv1 = cam.screen(a), cam.screen(b)
     else:
         uv0 = uv1 = np.empty((0, 2))
         colors = np.empty((0, 3), dtype=np.uint8)
-    if Ps is not None and cam.viewer(Ps)[2] > near:
-        centre = np.floor(cam.screen(cam.viewer(Ps)[None])[0]) + 0.5  # a pixel centre: exact diagonals
-        ends = centre + _MARKER.reshape(-1, 2) * np.repeat([LIGHT_MARKER, LIGHT_MARKER - 1], 4)[:, None]
+    pv_light = None if Ps is None else cam.viewer(Ps[None])
+    if pv_light is not None and pv_light[0, 2] > near:
+        centre = np.floor(cam.screen(pv_light)[0]) + 0.5  # a pixel centre: exact diagonals
+        ends = centre + _MARKER_ENDS
         uv0 = np.concatenate([uv0, ends[0::2]])
         uv1 = np.concatenate([uv1, ends[1::2]])
-        colors = np.concatenate([colors, np.tile(np.array(LIGHT_COLOR, dtype=np.uint8), (4, 1))])
+        colors = np.concatenate([colors, _MARKER_COLORS])
     c = np.ascontiguousarray
     return Segments(c(uv0[:, 0]), c(uv0[:, 1]), c(uv1[:, 0]), c(uv1[:, 1]), c(colors))
 
@@ -538,11 +551,17 @@ def build(scene: Scene, shading: str = "bilinear", size: tuple[int, int] | None 
     cam, w, near = setup_camera(scene, size, scale)
     ray0, ray_u, ray_v = cam.pixel_rays()
     empty = Segments(*(np.empty(0),) * 4, np.empty((0, 3), np.uint8))
+    # a point at z_v ~ 1e-310 in front of the camera (an eye a subnormal distance from the
+    # origin, where the axes start, or beside the light) projects to +-inf: segments with
+    # such an end are skipped by the line kernels (scene validation keeps every surface far
+    # enough from the eye that no polygon vertex gets there)
+    with np.errstate(over="ignore"):
+        faces = _faces(scene, cam, near, w, shading)
+        shadows = _shadows(scene, cam, near, w) if with_shadows else None
+        lines = _segments(scene, cam, near, w) if with_lines else empty
     return FrameGeometry(
         width=cam.W, height=cam.H, scale=cam.scale, unit=w.unit, near=near, T=cam.T_world,
-        faces=_faces(scene, cam, near, w, shading),
-        shadows=_shadows(scene, cam, near, w) if with_shadows else None,
-        lines=_segments(scene, cam, near, w) if with_lines else empty,
+        faces=faces, shadows=shadows, lines=lines,
         eye=cam.eye, light=None if w.Ps is None else w.Ps.copy(),
         # the frame's own copies: the kernels take writable arrays
         box_lo=w.lo.copy(), box_hi=w.hi.copy(), refl=w.K.copy(),
