@@ -12,6 +12,7 @@ those from memory it keeps anyway.
 """
 from __future__ import annotations
 
+import math
 import sys
 import threading
 
@@ -32,7 +33,7 @@ def empty(shape: tuple[int, ...], dtype) -> np.ndarray:
     """An uninitialised C-contiguous array, reusing a free pooled one when there is one."""
     dtype = np.dtype(dtype)
     shape = tuple(int(n) for n in shape)
-    if int(np.prod(shape, dtype=np.int64)) * dtype.itemsize < MIN_BYTES:
+    if math.prod(shape) * dtype.itemsize < MIN_BYTES:   # Python ints: no overflow
         return np.empty(shape, dtype)
     with _lock:
         for i in range(len(_kept)):
