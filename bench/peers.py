@@ -414,12 +414,17 @@ def stage_profile(scene: Any, threads: int, n: int = 30, warm: int = 5) -> dict[
         if not callable(f) or isinstance(f, type):
             return
 
-        def timed(*a: Any, **k: Any) -> Any:
-            t0 = time.perf_counter()
-            try:
-                return f(*a, **k)
-            finally:
-                acc.setdefault(name, []).append(time.perf_counter() - t0)
+        def timer(g: Callable) -> Callable:
+            def timed(*a: Any, **k: Any) -> Any:
+                t0 = time.perf_counter()
+                try:
+                    return g(*a, **k)
+                finally:
+                    acc.setdefault(name, []).append(time.perf_counter() - t0)
+            return timed
+        timed = timer(f)
+        if hasattr(f, "serial"):   # the kernel's one-thread build (kernels._config)
+            timed.serial = timer(f.serial)  # type: ignore[attr-defined]
         patched.append((mod, name, f))
         setattr(mod, name, timed)
 

@@ -65,3 +65,16 @@ def test_bench(benchmark, key: str, name: str) -> None:
     benchmark.group = key
     benchmark.extra_info["contender"] = name
     benchmark(fn)
+
+
+@pytest.mark.parametrize("size, threads", [((160, 128), 1), ((640, 480), 2)])
+def test_stage_profile_times_every_stage_of_both_kernel_builds(size, threads) -> None:
+    """The profile table of `rasterjit bench peers` times each kernel inside render():
+    the serial builds a one-thread frame runs as well as the parallel ones."""
+    s160, _ = peers.base_scale()
+    scene = peers.scene_at(peers.rasterjit.demo_scene(), *size, s160)
+    prof = peers.stage_profile(scene, threads, n=3, warm=1)
+    stages = {"build", "rasterize", "to_levels", "draw_lines"}
+    assert stages | {"rest", "total"} <= set(prof), prof
+    assert all(prof[k] > 0 for k in stages)
+    assert sum(prof[k] for k in stages) < prof["total"]
