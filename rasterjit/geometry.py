@@ -494,7 +494,7 @@ def _segments(scene: Scene, cam: Camera, near: float, w: World) -> Segments:
         ra, rb = w.ray_casts
         A.append(ra)
         B.append(rb)
-        cols.append(np.broadcast_to(np.array(RAY_COLOR, dtype=np.uint8), ra.shape))
+        cols.append(np.broadcast_to(np.array(RAY_COLOR, dtype=np.uint8), (len(ra), 3)))
     if A:
         a, b = cam.viewer(np.concatenate(A)), cam.viewer(np.concatenate(B))
         colors = np.concatenate(cols).astype(np.uint8)
