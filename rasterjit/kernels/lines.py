@@ -18,6 +18,7 @@ import math
 
 import numpy as np
 from numba import njit, prange
+from numba import uint64 as U
 
 from ._config import CACHE, parallel_kernel
 
@@ -48,24 +49,29 @@ def _axis_range(a0, a1, b0, b1, n_major, n_minor, margin):
 
 
 @njit(cache=CACHE, inline="always")
-def _put(rgb, k, j, x_major, c0, c1, c2):
-    if x_major:
-        rgb[j, k, 0] = c0
-        rgb[j, k, 1] = c1
-        rgb[j, k, 2] = c2
-    else:
-        rgb[k, j, 0] = c0
-        rgb[k, j, 1] = c1
-        rgb[k, j, 2] = c2
+def _strides(x_major, W):
+    """Byte strides in a C-contiguous (H, W, 3) image of one step along a segment's major
+    axis and along its minor axis, unsigned (no negative-index test on any access)."""
+    row, col = U(3 * W), U(3)
+    return (col, row) if x_major else (row, col)
 
 
 @njit(cache=CACHE, inline="always")
-def _blend(rgb, k, j, x_major, c0, c1, c2, w):
-    r = j if x_major else k
-    c = k if x_major else j
-    for ch, col in ((0, c0), (1, c1), (2, c2)):
-        v = float(rgb[r, c, ch])
-        rgb[r, c, ch] = int(v + w * (float(col) - v) + 0.5)
+def _put_at(flat, o, c0, c1, c2):
+    flat[o] = c0
+    flat[o + U(1)] = c1
+    flat[o + U(2)] = c2
+
+
+@njit(cache=CACHE, inline="always")
+def _blend_at(flat, o, f0, f1, f2, w):
+    """Blend the pixel at byte offset o towards the colour (f0, f1, f2) by weight w."""
+    v = float(flat[o])
+    flat[o] = int(v + w * (f0 - v) + 0.5)
+    v = float(flat[o + U(1)])
+    flat[o + U(1)] = int(v + w * (f1 - v) + 0.5)
+    v = float(flat[o + U(2)])
+    flat[o + U(2)] = int(v + w * (f2 - v) + 0.5)
 
 
 @njit(cache=CACHE, inline="always")
@@ -153,9 +159,10 @@ def _bands(H):
 @parallel_kernel()
 def draw_lines(rgb, x0, y0, x1, y1, colors):
     """Draw segments (x0, y0) -> (x1, y1) (screen pixels, centres at +0.5) into the
-    (H, W, 3) uint8 image with colours (n, 3) uint8; later segments over earlier ones.
-    Non-finite endpoints are skipped.  Threads share the rows in bands."""
-    H = rgb.shape[0]
+    C-contiguous (H, W, 3) uint8 image with colours (n, 3) uint8; later segments over
+    earlier ones.  Non-finite endpoints are skipped.  Threads share the rows in bands."""
+    H, W = rgb.shape[0], rgb.shape[1]
+    flat = rgb.reshape(-1)
     kind, seg = _prepare_all(rgb, x0, y0, x1, y1, 0.0)
     nb = _bands(H)
     for t in prange(nb):
@@ -165,23 +172,25 @@ def draw_lines(rgb, x0, y0, x1, y1, colors):
                 continue
             a0, b0, a1, nm, m, k0, k1, x_major = _in_band(kind, seg, i, r0, r1, 1.0)
             c0, c1, c2 = colors[i, 0], colors[i, 1], colors[i, 2]
+            sk, sj = _strides(x_major, W)
             for k in range(int(k0), int(k1) + 1):
                 b = math.floor(b0 + (k - a0) * m + 0.5)
                 if b < 0.0 or b > nm - 1.0:
                     continue
                 if x_major and (b < r0 or b >= r1):
                     continue
-                _put(rgb, k, int(b), x_major, c0, c1, c2)
+                _put_at(flat, U(k) * sk + U(int(b)) * sj, c0, c1, c2)
 
 
 @parallel_kernel()
 def draw_lines_wu(rgb, x0, y0, x1, y1, colors):
-    """Anti-aliased segments (Xiaolin Wu): at every major-axis pixel k the exact line's
-    minor coordinate b splits its coverage between pixels floor(b) and floor(b) + 1
-    (weights 1 - frac, frac), scaled at the two ends by the part of pixel k the segment
-    spans; each pixel is blended towards the colour by its weight.  Threads share the
-    rows in bands."""
-    H = rgb.shape[0]
+    """Anti-aliased segments (Xiaolin Wu) into a C-contiguous (H, W, 3) uint8 image: at
+    every major-axis pixel k the exact line's minor coordinate b splits its coverage
+    between pixels floor(b) and floor(b) + 1 (weights 1 - frac, frac), scaled at the two
+    ends by the part of pixel k the segment spans; each pixel is blended towards the colour
+    by its weight.  Threads share the rows in bands."""
+    H, W = rgb.shape[0], rgb.shape[1]
+    flat = rgb.reshape(-1)
     kind, seg = _prepare_all(rgb, x0, y0, x1, y1, 1.0)
     nb = _bands(H)
     for t in prange(nb):
@@ -190,7 +199,11 @@ def draw_lines_wu(rgb, x0, y0, x1, y1, colors):
             if kind[i] == 0:
                 continue
             a0, b0, a1, nm, m, k0, k1, x_major = _in_band(kind, seg, i, r0, r1, 2.0)
-            c0, c1, c2 = colors[i, 0], colors[i, 1], colors[i, 2]
+            f0, f1, f2 = float(colors[i, 0]), float(colors[i, 1]), float(colors[i, 2])
+            # the minor-axis pixels this band may write: its rows, or every column
+            lo_row = 0.0 if not x_major else max(0.0, float(r0))
+            hi_row = nm - 1.0 if not x_major else min(nm - 1.0, float(r1 - 1))
+            sk, sj = _strides(x_major, W)
             for k in range(int(k0), int(k1) + 1):
                 span = min(a1, k + 0.5) - max(a0, k - 0.5)
                 if a1 == a0:
@@ -201,9 +214,9 @@ def draw_lines_wu(rgb, x0, y0, x1, y1, colors):
                 b = b0 + (k - a0) * m
                 j = math.floor(b)
                 frac = b - j
-                lo_row = 0.0 if not x_major else max(0.0, float(r0))
-                hi_row = nm - 1.0 if not x_major else min(nm - 1.0, float(r1 - 1))
+                # unsigned and modular: for j = -1, o + sj is still pixel j + 1 = 0
+                o = U(k) * sk + U(int(j)) * sj
                 if lo_row <= j <= hi_row:
-                    _blend(rgb, k, int(j), x_major, c0, c1, c2, (1.0 - frac) * span)
+                    _blend_at(flat, o, f0, f1, f2, (1.0 - frac) * span)
                 if lo_row <= j + 1.0 <= hi_row:
-                    _blend(rgb, k, int(j) + 1, x_major, c0, c1, c2, frac * span)
+                    _blend_at(flat, o + sj, f0, f1, f2, frac * span)
