@@ -147,3 +147,32 @@ def test_many_overlapping_segments_draw_as_one_call_per_segment_in_order():
                 assert np.array_equal(img, one_by_one), (kernel.__name__, threads)
         finally:
             numba.set_num_threads(before)
+
+
+def test_wu_lines_share_each_pixel_column_between_the_two_rows_the_line_passes():
+    """Xiaolin Wu's weights: a horizontal line on a row's centre covers that row alone, half
+    a pixel at each end (the segment spans half of the end pixels); midway between two rows'
+    centres each row gets half; the coverage of a column always sums to the span."""
+    from rasterjit.kernels import draw_lines_wu
+
+    def wu(x0, y0, x1, y1):
+        img = np.zeros((20, 16, 3), np.uint8)
+        draw_lines_wu(img, np.array([x0]), np.array([y0]), np.array([x1]), np.array([y1]), WHITE)
+        assert (img == img[:, :, :1]).all()   # grey: the three primaries alike
+        return img[:, :, 0].astype(int)
+
+    on_row = wu(2.5, 10.5, 12.5, 10.5)
+    assert (on_row[10, 3:12] == 255).all() and on_row[10, 2] == on_row[10, 12] == 128
+    assert on_row.sum() == 9 * 255 + 2 * 128           # nothing outside row 10, columns 2-12
+    between = wu(2.5, 11.0, 12.5, 11.0)
+    assert (between[10, 3:12] == 128).all() and (between[11, 3:12] == 128).all()
+    assert between[:10].sum() == between[12:].sum() == 0
+    # a shallow slope: every interior column's two pixels add up to full coverage (+-1 rounding)
+    slope = wu(1.5, 3.5, 14.5, 8.7)
+    cols = slope[:, 2:14].sum(axis=0)
+    assert (np.abs(cols - 255) <= 1).all(), cols
+    assert ((slope[:, 2:14] > 0).sum(axis=0) <= 2).all()
+    # steep: the same by rows
+    steep = wu(3.5, 1.5, 9.1, 18.5)
+    rows = steep[2:18].sum(axis=1)
+    assert (np.abs(rows - 255) <= 1).all(), rows
