@@ -48,10 +48,11 @@ except ImportError:  # running from a checkout without `pip install -e .`
 import numpy as np
 
 import llvmpipe
+from host import CpuMeter, cpu_model, wait_quiet
 
 __all__ = ["Contender", "Case", "measure", "triangle", "segments", "fill_case", "lines_case",
            "base_scale", "scene_at", "grid_scene", "scene_case", "parallel_case", "stage_profile",
-           "startup_times", "scene_toml", "machine_info", "other_load", "main"]
+           "startup_times", "scene_toml", "machine_info", "main"]
 
 FULL_SIZES = ((160, 128), (320, 240), (640, 480), (1280, 720), (1920, 1080), (3840, 2160))
 QUICK_SIZES = ((160, 128), (640, 480))
@@ -540,41 +541,9 @@ def startup_times(n_warm: int, n_cold: int, workdir: Path) -> dict[str, Any]:
 # machine, versions, load
 
 
-def _cpu_snapshot() -> tuple[float, float, float] | None:
-    """(wall, busy CPU-seconds of the whole machine, CPU-seconds of this process + children)."""
-    try:
-        fields = [int(x) for x in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
-    except (OSError, ValueError):
-        return None
-    tck = os.sysconf("SC_CLK_TCK")
-    busy = (sum(fields[:8]) - fields[3] - fields[4]) / tck  # minus idle, iowait
-    t = os.times()
-    return time.perf_counter(), busy, t.user + t.system + t.children_user + t.children_system
-
-
-def other_load(before: tuple[float, float, float] | None) -> float | None:
-    """Fraction of all CPUs that *other* processes used since ``before`` (0 = quiet machine)."""
-    after = _cpu_snapshot()
-    if before is None or after is None or after[0] <= before[0]:
-        return None
-    wall = after[0] - before[0]
-    other = (after[1] - before[1]) - (after[2] - before[2])
-    return max(0.0, other / (wall * (os.cpu_count() or 1)))
-
-
-def _cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
-
-
 def machine_info() -> dict[str, Any]:
     """CPU model, cores, memory, OS, and the versions of Python, ours and every peer."""
-    info: dict[str, Any] = {"cpu": _cpu_model(), "cores": os.cpu_count(),
+    info: dict[str, Any] = {"cpu": cpu_model(), "cores": os.cpu_count(),
                             "platform": platform.platform(), "python": platform.python_version()}
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
@@ -851,18 +820,6 @@ def growth_plot(cases: dict[str, list[Case]], path: Path) -> str | None:
 # main
 
 
-def wait_quiet(deadline: float, threshold: float = 0.10, window: float = 1.0) -> float | None:
-    """Sleep until other processes use < ``threshold`` of the CPUs over a ``window``, or until
-    ``deadline`` (perf_counter); returns the last load seen."""
-    load = None
-    while True:
-        snap = _cpu_snapshot()
-        time.sleep(window)
-        load = other_load(snap)
-        if load is None or load < threshold or time.perf_counter() >= deadline:
-            return load
-
-
 class _Progress:
     def __init__(self, total: int) -> None:
         tqdm = _optional("tqdm")
@@ -974,18 +931,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     started = time.strftime("%Y-%m-%d %H:%M:%S %Z")
     t_start = time.perf_counter()
     progress = _Progress(len(builders) + (0 if args.no_startup else 1) + int(args.profile))
-    quiet_deadline = time.perf_counter() + args.wait_quiet
+    quiet = [args.wait_quiet]   # seconds of waiting for a quiet machine left, for the whole run
     for group, label, build in builders:
         progress.step(label)
         best: Case | None = None
         for attempt in range(1 + max(0, args.retry_busy)):
             if args.wait_quiet > 0:
-                wait_quiet(quiet_deadline)
+                wait_quiet(quiet)
             case = build()
-            snap = _cpu_snapshot()
+            meter = CpuMeter().start()
             measure(case.contenders, repeats, warmup=3, budget=budget)
             case.close()
-            load = other_load(snap)
+            load = meter.stop()
             case.meta["other_cpu"] = load
             case.meta["attempts"] = attempt + 1
             _set_threads(args.threads)
@@ -1001,22 +958,22 @@ def main(argv: Sequence[str] | None = None) -> int:
         for w, h in ((160, 128), (1920, 1080)):
             for k in sorted({1, args.threads}):
                 if args.wait_quiet > 0:
-                    wait_quiet(quiet_deadline)
-                snap = _cpu_snapshot()
+                    wait_quiet(quiet)
+                meter = CpuMeter().start()
                 p = stage_profile(scene_at(base, w, h, s160), k)
                 if p:
-                    p["load"] = other_load(snap)
+                    p["load"] = meter.stop()
                 profile[f"{w}x{h} {k} thread(s)"] = p
         _set_threads(args.threads)
     startup: dict[str, Any] = {"skip": "--no-startup"}
     if not args.no_startup:
         progress.step("start-up")
         if args.wait_quiet > 0:
-            wait_quiet(quiet_deadline)
-        snap = _cpu_snapshot()
+            wait_quiet(quiet)
+        meter = CpuMeter().start()
         with tempfile.TemporaryDirectory(prefix="rasterjit-startup-") as tmp:
             startup = startup_times(n_warm=2 if quick else 5, n_cold=0 if quick else 3, workdir=Path(tmp))
-        startup["other_cpu"] = other_load(snap)
+        startup["other_cpu"] = meter.stop()
     progress.close()
 
     res: dict[str, Any] = {

@@ -62,10 +62,12 @@ try:
 except ImportError:  # a checkout without `pip install -e .`
     sys.path.insert(0, str(ROOT))
     import rasterjit  # noqa: F401
+sys.path.append(str(HERE))   # bench/host.py, also under runpy.run_path (it leaves sys.path be)
 
 import numba
 import numpy as np
 
+from host import CpuMeter, cpu_model, wait_quiet  # noqa: E402  (bench/host.py)
 from rasterjit.render import LINES, PRECISIONS, REFERENCE, SAMPLES, SHADINGS, SHADOWS, render
 from rasterjit.scene import (Axes, Camera, Cube, Ground, Light, Scene, SceneError, Screen,
                              demo_scene, parse_size)
@@ -205,16 +207,6 @@ def _finish_errors(parts: list[dict[str, float]]) -> dict[str, Any]:
 # the machine
 
 
-def _cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.lower().startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
-
-
 def source_fingerprint() -> dict[str, Any]:
     """Where the imported rasterjit lives and a hash of its sources (a tree edited while the
     benchmark runs shows up as a changed hash)."""
@@ -249,55 +241,12 @@ def machine_info(threads: int) -> dict[str, Any]:
     except ValueError:
         layer = None
     return {
-        "cpu": _cpu_model(), "cores": os.cpu_count(), "threads": threads,
+        "cpu": cpu_model(), "cores": os.cpu_count(), "threads": threads,
         "numba_num_threads": numba.config.NUMBA_NUM_THREADS, "threading_layer": layer,
         "python": platform.python_version(), "numba": numba.__version__, "numpy": np.__version__,
         "rasterjit": rasterjit.__version__, "platform": platform.platform(),
         "date": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
     }
-
-
-class CpuMeter:
-    """The share of the machine's CPU used by *other* processes between start() and stop()
-    (/proc/stat busy time minus ours); None where /proc/stat does not exist."""
-
-    def __init__(self) -> None:
-        self._tick = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
-
-    def _snap(self):
-        try:
-            f = [int(x) for x in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
-        except (OSError, ValueError):
-            return None
-        total = sum(f[:8])
-        busy = total - f[3] - (f[4] if len(f) > 4 else 0)
-        t = os.times()
-        own = (t.user + t.system + t.children_user + t.children_system) * self._tick
-        return total, busy, own
-
-    def start(self) -> None:
-        self._a = self._snap()
-
-    def stop(self) -> float | None:
-        b = self._snap()
-        if self._a is None or b is None or b[0] <= self._a[0]:
-            return None
-        other = (b[1] - self._a[1]) - (b[2] - self._a[2])
-        return max(0.0, other / (b[0] - self._a[0]))
-
-
-def wait_quiet(budget: list[float], threshold: float = 0.10, probe: float = 1.0) -> float | None:
-    """Wait (at most budget[0] seconds in all, shared across calls) until other processes use
-    less than `threshold` of the CPU over `probe` seconds; returns the last measured share."""
-    meter = CpuMeter()
-    share = None
-    while True:
-        meter.start()
-        time.sleep(probe)
-        share = meter.stop()
-        if share is None or share < threshold or budget[0] <= 0:
-            return share
-        budget[0] -= probe
 
 
 # ---------------------------------------------------------------------------

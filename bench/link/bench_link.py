@@ -15,7 +15,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import os
 import platform
 import select
 import statistics
@@ -29,8 +28,10 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "bench"))
 
 import rasterjit  # noqa: E402
+from host import wait_quiet  # noqa: E402  (bench/host.py)
 from rasterjit.hw import Display  # noqa: E402
 from rasterjit.hw import protocol as P  # noqa: E402
 from rasterjit.hw.cli import orbit_scenes  # noqa: E402
@@ -90,36 +91,6 @@ def byte_counts(anims: dict[str, list[np.ndarray]]) -> dict:
     return res
 
 
-def _cpu_snapshot() -> tuple[int, int, float] | None:
-    try:
-        f = [int(x) for x in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
-    except (OSError, ValueError):
-        return None
-    t = os.times()
-    own = (t.user + t.system + t.children_user + t.children_system) * os.sysconf("SC_CLK_TCK")
-    total = sum(f[:8])
-    return total, total - f[3] - f[4], own
-
-
-def other_cpu_share(seconds: float = 1.0) -> float | None:
-    """Share of the machine's CPU that other processes used over ``seconds``."""
-    a = _cpu_snapshot()
-    time.sleep(seconds)
-    b = _cpu_snapshot()
-    if a is None or b is None or b[0] <= a[0]:
-        return None
-    return max(0.0, ((b[1] - a[1]) - (b[2] - a[2])) / (b[0] - a[0]))
-
-
-def wait_quiet(budget: float, threshold: float = 0.10) -> float | None:
-    """Wait (at most ``budget`` s) until other processes use under ``threshold`` of the CPU."""
-    deadline = time.monotonic() + budget
-    while True:
-        share = other_cpu_share()
-        if share is None or share < threshold or time.monotonic() >= deadline:
-            return share
-
-
 def start_emulator(baud: int) -> tuple[subprocess.Popen, str]:
     proc = subprocess.Popen([sys.executable, "-m", "rasterjit.hw.cli", "emulate", "--pty", "--baud", str(baud)],
                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
@@ -142,7 +113,7 @@ def timed_runs(anims: dict[str, list[np.ndarray]], baud: int, repeats: int, codi
                 disp.show(frames[-1])
                 runs = []
                 for _ in range(repeats):
-                    share = wait_quiet(quiet) if quiet > 0 else None
+                    share = wait_quiet([quiet]) if quiet > 0 else None
                     for f in frames:          # one untimed loop: steady state after the idle wait
                         disp.show(f)
                     t0 = time.monotonic()
