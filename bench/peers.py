@@ -4,7 +4,9 @@ Every benchmark is a *case*: ours and each installed peer as plain zero-argument
 functions.  After warm-up (JIT compile, caches) the runner calls them round-robin (an
 untimed 5 ms gap between samples), the starting contender rotating each round, so slow drifts of the machine hit all of them
 alike; a sample is the mean of ``number`` back-to-back calls (``number`` chosen so a sample
-lasts >= 2 ms), and the reported time is the median of the samples.  Ratios are
+lasts >= 20 ms: the first call after the gap runs on a CPU that has just idled, ~25 %
+slower at 160x128 here, and it must weigh as little for a 1 ms contender as for a 0.3 ms
+one), and the reported time is the median of the samples.  Ratios are
 ours / peer from the same run.  A peer that is not installed is reported as skipped with
 the reason; nothing is ever substituted for it.
 
@@ -142,7 +144,7 @@ def _call_safely(c: Contender, n: int) -> float | None:
 
 
 def measure(contenders: Sequence[Contender], repeats: int, warmup: int = 2,
-            min_sample: float = 0.002, budget: float = 30.0, gap: float = 0.005,
+            min_sample: float = 0.02, budget: float = 30.0, gap: float = 0.005,
             min_warm: float = 0.1) -> None:
     """Time the runnable contenders alternately (round-robin, rotating start).
 
