@@ -72,18 +72,23 @@ def _check(name: str, value, allowed) -> None:
 
 @contextlib.contextmanager
 def _threads(threads: int | None):
-    """Run with `threads` Numba threads (at most NUMBA_NUM_THREADS), then restore."""
+    """Run with `threads` Numba threads (at most NUMBA_NUM_THREADS; None: as many as now),
+    then restore; yields the count.  One thread runs the kernels' serial twins, which use
+    no thread pool, so Numba's count is left as it is."""
     if threads is None:
-        yield
+        yield numba.get_num_threads()
         return
     top = numba.config.NUMBA_NUM_THREADS
     if isinstance(threads, bool) or not isinstance(threads, int) or not 1 <= threads <= top:
         raise SceneError(f"threads must be a whole number from 1 to {top} (NUMBA_NUM_THREADS), "
                          f"got {threads!r}")
+    if threads == 1:
+        yield 1
+        return
     before = numba.get_num_threads()
     numba.set_num_threads(threads)
     try:
-        yield
+        yield threads
     finally:
         numba.set_num_threads(before)
 
@@ -127,7 +132,7 @@ def render(scene: Scene, shading: str = "bilinear", *, precision: str = "float64
     stages: list[str] = []
     if threads is None and W * H * samples < SMALL_FRAME:
         threads = 1
-    with _threads(threads):
+    with _threads(threads) as n_threads:
         polygon_shadows = shadows == "polygon"   # shadows="exact" casts rays instead
         g = geometry.build(scene, shading, with_shadows=polygon_shadows)
         if ft is np.float32 and max(abs(g.ray_u).max() * W, abs(g.ray_v).max() * H,
@@ -135,22 +140,22 @@ def render(scene: Scene, shading: str = "bilinear", *, precision: str = "float64
             raise SceneError("precision='float32' cannot resolve a field of view this close to 180 "
                              "degrees (the pixel rays leave float32's range); use precision='float64'")
         K = g.refl.astype(ft)   # reflectivity by Frame id
-        centre = _rasterize(scene, g, shading, shadows, K, ft, stages)
+        centre = _rasterize(scene, g, shading, shadows, K, ft, n_threads, stages)
         rgb = buffers.empty((H, W, 3), np.uint8)   # _post or resolve writes every pixel
         if samples == 1 or not len(g.faces):  # nothing to anti-alias without surfaces
-            i_range = _post(scene, g, centre, rgb, K, ft, stages)
+            i_range = _post(scene, g, centre, rgb, K, ft, n_threads, stages)
         else:
             n = math.isqrt(samples)
             gs = geometry.build(scene, shading, size=(n * W, n * H), scale=n * g.scale,
                                 with_lines=False, with_shadows=polygon_shadows)
-            fine = _rasterize(scene, gs, shading, shadows, K, ft, stages)
+            fine = _rasterize(scene, gs, shading, shadows, K, ft, n_threads, stages)
             fine_rgb = buffers.empty((n * H, n * W, 3), np.uint8)
-            i_range = _post(scene, gs, fine, fine_rgb, K, ft, stages)
-            _kernel(kernels.resolve)(fine_rgb, n, rgb)
+            i_range = _post(scene, gs, fine, fine_rgb, K, ft, n_threads, stages)
+            _kernel(kernels.resolve, n_threads)(fine_rgb, n, rgb)
             stages.append("resolve")
         if len(g.lines):
             ln = g.lines
-            draw = _kernel(kernels.draw_lines_wu if lines == "wu" else kernels.draw_lines)
+            draw = _kernel(kernels.draw_lines_wu if lines == "wu" else kernels.draw_lines, n_threads)
             draw(rgb, ln.x0, ln.y0, ln.x1, ln.y1, ln.colors)
             stages.append("draw_lines_wu" if lines == "wu" else "draw_lines")
     return Frame(rgb=rgb, shadow=centre.shadow, scale=g.scale, intensity_range=i_range,
@@ -158,16 +163,17 @@ def render(scene: Scene, shading: str = "bilinear", *, precision: str = "float64
                  make_arrays=lambda: _float_arrays(centre, K, g.unit))
 
 
-def _kernel(kernel):
-    """A parallel kernel, or its serial twin when the frame runs on one thread (no thread
-    pool to wake; see kernels._config.parallel_kernel)."""
-    return kernel.serial if numba.get_num_threads() == 1 else kernel
+def _kernel(kernel, threads: int | None = None):
+    """A parallel kernel, or its serial twin when it runs on one thread (`threads`, or
+    Numba's count now): no thread pool to wake; see kernels._config.parallel_kernel."""
+    n = numba.get_num_threads() if threads is None else threads
+    return kernel.serial if n == 1 else kernel
 
 
-def _workers() -> int:
+def _workers(threads: int) -> int:
     """How many row sets the raster and levels kernels deal the rows into: one a thread
     (worker t has rows t, t + workers, ... and its own row buffers)."""
-    return numba.get_num_threads()
+    return threads
 
 
 def _float_arrays(p: _Pass, K: np.ndarray, unit: float) -> tuple[np.ndarray, np.ndarray]:
@@ -236,9 +242,9 @@ def _index_type(n: int):
 
 
 def _rasterize(scene: Scene, g: geometry.FrameGeometry, shading: str, shadows: str,
-               K: np.ndarray, ft, stages: list[str]) -> _Pass:
+               K: np.ndarray, ft, threads: int, stages: list[str]) -> _Pass:
     """Visibility, diffuse shading and shadows of every sample, and the intensity range, in
-    one kernel (K: reflectivity by Frame id, FrameGeometry.refl in ft)."""
+    one kernel on `threads` threads (K: reflectivity by Frame id, FrameGeometry.refl in ft)."""
     H, W = g.height, g.width
     f = g.faces
     if not len(f):
@@ -261,8 +267,9 @@ def _rasterize(scene: Scene, g: geometry.FrameGeometry, shading: str, shadows: s
     shadow = buffers.empty((H, W), np.bool_)
     shade = buffers.empty((H, W), ft)
     vx, vy, plane = _cast(ft, f.vx, f.vy, f.plane)
-    lo, hi = _kernel(kernels.rasterize)(face, shadow, shade, vx, vy, f.start, f.r0, f.r1, plane, f.poly_id,
-                               mode, sp, shadow_mode, spoly, boxes, K, ft, _workers())
+    lo, hi = _kernel(kernels.rasterize, threads)(face, shadow, shade, vx, vy, f.start, f.r0, f.r1,
+                                                 plane, f.poly_id, mode, sp, shadow_mode, spoly,
+                                                 boxes, K, ft, _workers(threads))
     stages.append(_STAGE[shading] if lit else "raster_ids")
     if shadow_mode != kernels.NO_SHADOWS:
         stages.append("fill_shadow" if shadow_mode == kernels.SHADOW_POLYGONS else "shadow_rays")
@@ -271,7 +278,7 @@ def _rasterize(scene: Scene, g: geometry.FrameGeometry, shading: str, shadows: s
 
 
 def _post(scene: Scene, g: geometry.FrameGeometry, p: _Pass, rgb: np.ndarray,
-          K: np.ndarray, ft, stages: list[str]) -> tuple[float, float]:
+          K: np.ndarray, ft, threads: int, stages: list[str]) -> tuple[float, float]:
     """The seed's post-processing into every pixel of rgb (background black; the unshaded
     colours without a light); returns the raw (I_min, I_max) it mapped to (floor, 255)."""
     if not len(p.poly_id):
@@ -287,7 +294,7 @@ def _post(scene: Scene, g: geometry.FrameGeometry, p: _Pass, rgb: np.ndarray,
     if not lo <= hi:  # surfaces were set up but none covers a sample
         rgb.fill(0)
         return (math.nan, math.nan)
-    _kernel(kernels.to_levels)(p.face, p.shade, p.poly_id, K, lo, hi, float(scene.screen.floor), rgb, ft,
-                      _workers())
+    _kernel(kernels.to_levels, threads)(p.face, p.shade, p.poly_id, K, lo, hi,
+                                        float(scene.screen.floor), rgb, ft, _workers(threads))
     stages.append("post")
     return (lo / g.unit ** 2, hi / g.unit ** 2)

@@ -295,7 +295,7 @@ def test_every_worker_count_gives_the_same_frame(monkeypatch, shading, shadows):
     s = rj.demo_scene().with_size(41, 23)
     frames = {}
     for workers in (1, 2, 3, 7, 40):
-        monkeypatch.setattr(render_mod, "_workers", lambda w=workers: w)
+        monkeypatch.setattr(render_mod, "_workers", lambda threads, w=workers: w)
         frames[workers] = rj.render(s, shading, shadows=shadows)
     assert frames[1].shadow.any() and (frames[1].ids == 0).any()
     for workers, f in frames.items():
@@ -316,7 +316,7 @@ def test_the_serial_twins_give_the_parallel_kernels_frame(monkeypatch, shading, 
     render_mod = importlib.import_module("rasterjit.render")
     s = dataclasses.replace(rj.demo_scene().with_size(41, 23), rays=rj.Rays())
     frames = {}
-    for build, pick in (("serial", lambda k: k.serial), ("parallel", lambda k: k)):
+    for build, pick in (("serial", lambda k, threads=None: k.serial), ("parallel", lambda k, threads=None: k)):
         monkeypatch.setattr(render_mod, "_kernel", pick)
         f = rj.render(s, shading, shadows=shadows, samples=samples, lines=lines)
         frames[build] = f, {n: getattr(f, n) for n in ("rgb", "ids", "shadow", "intensity", "depth")}
