@@ -58,10 +58,11 @@ class _Pass:
     refl: np.ndarray        # (n, 3) reflectivity of each polygon
     mode: int
     i_range: tuple[float, float]  # (I_min, I_max) over the pass's samples, normalised units
+    threads: int            # the frame's thread count: the Frame's arrays are made with it too
 
     def ids(self) -> np.ndarray:
         ids = buffers.empty(self.face.shape, np.int32)
-        _kernel(kernels.ids_of)(self.face, self.poly_id, ids)
+        _kernel(kernels.ids_of, self.threads)(self.face, self.poly_id, ids)
         return ids
 
 
@@ -181,8 +182,9 @@ def _float_arrays(p: _Pass, K: np.ndarray, unit: float) -> tuple[np.ndarray, np.
     H, W = p.face.shape
     intensity = buffers.empty((H, W, 3), np.float64)
     depth = buffers.empty((H, W), np.float64)
-    _kernel(kernels.finish)(p.face, p.shade, p.polygons[3], p.poly_id, p.mode != kernels.IDS, K,
-                   1.0 / unit ** 2, unit, intensity, depth, K.dtype.type)
+    _kernel(kernels.finish, p.threads)(p.face, p.shade, p.polygons[3], p.poly_id,
+                                       p.mode != kernels.IDS, K, 1.0 / unit ** 2, unit, intensity,
+                                       depth, K.dtype.type)
     return intensity, depth
 
 
@@ -225,14 +227,14 @@ def _shadow_arrays(scene: Scene, g: geometry.FrameGeometry, f: geometry.Polygons
     return mode, spoly, boxes
 
 
-def _no_surfaces(H: int, W: int, ft) -> _Pass:
+def _no_surfaces(H: int, W: int, ft, threads: int) -> _Pass:
     """A pass that rasterizes nothing: background everywhere."""
     none = np.empty(0, dtype=ft)
     return _Pass(face=buffers.full((H, W), -1, _index_type(0)), shadow=buffers.full((H, W), False, np.bool_),
                  shade=np.empty((0, 0), dtype=ft),
                  polygons=(none, none, np.zeros(1, np.int64), np.empty((0, 3), dtype=ft)),
                  poly_id=np.empty(0, np.int64), refl=np.empty((0, 3)), mode=kernels.IDS,
-                 i_range=(math.inf, -math.inf))
+                 i_range=(math.inf, -math.inf), threads=threads)
 
 
 def _index_type(n: int):
@@ -248,7 +250,7 @@ def _rasterize(scene: Scene, g: geometry.FrameGeometry, shading: str, shadows: s
     H, W = g.height, g.width
     f = g.faces
     if not len(f):
-        return _no_surfaces(H, W, ft)
+        return _no_surfaces(H, W, ft, threads)
     if ft is np.float32:
         # a face nearly edge-on to the eye (its plane within float32's reach of the camera)
         # has depth-plane coefficients beyond float32's range; its image is a sliver that
@@ -257,7 +259,7 @@ def _rasterize(scene: Scene, g: geometry.FrameGeometry, shading: str, shadows: s
         if not fits.all():
             f = f.subset(fits)
             if not len(f):
-                return _no_surfaces(H, W, ft)
+                return _no_surfaces(H, W, ft, threads)
     lit = scene.light is not None
     mode = _MODES[shading] if lit else kernels.IDS
     sp = _shading_arrays(g, f, shading, ft)
@@ -274,7 +276,8 @@ def _rasterize(scene: Scene, g: geometry.FrameGeometry, shading: str, shadows: s
     if shadow_mode != kernels.NO_SHADOWS:
         stages.append("fill_shadow" if shadow_mode == kernels.SHADOW_POLYGONS else "shadow_rays")
     return _Pass(face=face, shadow=shadow, shade=shade, polygons=(vx, vy, f.start, plane),
-                 poly_id=f.poly_id, refl=f.refl, mode=mode, i_range=(float(lo), float(hi)))
+                 poly_id=f.poly_id, refl=f.refl, mode=mode, i_range=(float(lo), float(hi)),
+                 threads=threads)
 
 
 def _post(scene: Scene, g: geometry.FrameGeometry, p: _Pass, rgb: np.ndarray,

@@ -34,6 +34,8 @@ import rasterjit as rj
 import rasterjit.kernels as K
 job = json.loads(sys.argv[1])
 frame = rj.render(rj.scene_from_dict(job["scene"]), **job["options"])
+if job["read"]:
+    frame.ids, frame.intensity
 kernels = {name: obj for name, obj in vars(K).items() if isinstance(obj, numba.core.dispatcher.Dispatcher)}
 twins = {name: k.serial for name, k in kernels.items() if hasattr(k, "serial")}
 print(json.dumps({"signatures": {name: len(k.signatures) + (len(twins[name].signatures) if name in twins else 0)
@@ -44,7 +46,7 @@ print(json.dumps({"signatures": {name: len(k.signatures) + (len(twins[name].sign
 """
 
 
-def probe(tmp_path: Path, scene: dict, **options) -> dict:
+def probe(tmp_path: Path, scene: dict, read: bool = False, **options) -> dict:
     """Render in a fresh subprocess with an empty NUMBA_CACHE_DIR; the probe's report:
     signatures (both builds of a kernel together), parallel and serial (the compiled
     builds of the parallel kernels), stages."""
@@ -53,7 +55,7 @@ def probe(tmp_path: Path, scene: dict, **options) -> dict:
     assert not any(cache.iterdir())
     # two threads whatever the machine, so that threads=2 exists
     env = dict(os.environ, NUMBA_CACHE_DIR=str(cache), NUMBA_NUM_THREADS="2")
-    r = subprocess.run([sys.executable, "-c", PROBE, json.dumps({"scene": scene, "options": options})],
+    r = subprocess.run([sys.executable, "-c", PROBE, json.dumps({"scene": scene, "options": options, "read": read})],
                        cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-3000:]
     return json.loads(r.stdout.strip().splitlines()[-1])
@@ -127,6 +129,9 @@ def test_a_frame_on_one_thread_compiles_only_the_serial_kernels(tmp_path):
     assert set(out["serial"]) == {"rasterize", "to_levels", "draw_lines"}, out
     out = probe(tmp_path / "one", dict(FULL, screen={"width": 640, "height": 480}), threads=1)
     assert out["parallel"] == {} and "rasterize" in out["serial"], out
+    # the Frame's arrays, read later, are made on the frame's one thread too
+    out = probe(tmp_path / "read", FULL, read=True)
+    assert out["parallel"] == {} and {"ids_of", "finish"} <= set(out["serial"]), out
 
 
 def test_a_frame_on_two_threads_compiles_only_the_parallel_kernels(tmp_path):
