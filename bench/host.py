@@ -59,9 +59,9 @@ def wait_quiet(budget: list[float], threshold: float = 0.10, probe: float = 1.0)
     seconds, for at most budget[0] seconds, which the wait uses up (pass the same list to
     every call for a budget shared by a whole run); returns the last share measured."""
     while True:
-        share = CpuMeter().start()
+        meter = CpuMeter().start()
         time.sleep(probe)
-        share = share.stop()
+        share = meter.stop()
         if share is None or share < threshold or budget[0] <= 0:
             return share
         budget[0] -= probe
