@@ -30,8 +30,9 @@ MAX_PIXELS_SIDE = 16384
 MAX_LENGTH = 1e100
 #: Smallest accepted size of a whole scene: its largest coordinate (keeps 1/r^2 finite).
 MIN_EXTENT = 1e-100
-#: Smallest accepted distance from the camera to a surface, relative to the scene's size
-#: (closer, 1/z_v across the screen spans more than float64 can hold).
+#: Smallest accepted distance from the camera to a surface, and from the camera to the
+#: world origin it looks at, relative to the scene's size (closer, 1/z_v across the screen
+#: spans more than float64 can hold, and |E|^2 in the scene's units underflows).
 MIN_CLEARANCE = 1e-150
 
 
@@ -208,6 +209,14 @@ class Cube:
         """True when ``p`` lies inside the box or on its boundary."""
         return all(lo <= x <= hi for lo, x, hi in zip(self.corner, p, self.far_corner))
 
+    def face_of(self, p: tuple[float, float, float]) -> str | None:
+        """For a point of the box, the plane of a face it lies on (``"z = 110"``), or None
+        when it is strictly inside."""
+        for axis, lo, x, hi in zip("xyz", self.corner, p, self.far_corner):
+            if x == lo or x == hi:
+                return f"{axis} = {_fmt(x)}"
+        return None
+
 
 @dataclass(frozen=True)
 class Axes:
@@ -255,14 +264,22 @@ class Scene:
         if extent < MIN_EXTENT:
             raise SceneError(f"the scene is too small: its largest coordinate is {extent!r}, "
                              f"at least {MIN_EXTENT:g} is needed")
+        eye = self.camera.eye
         for i, c in enumerate(self.cubes, start=1):
-            if c.contains(self.camera.eye):
-                raise SceneError(f"camera.eye {list(self.camera.eye)} is inside cube[{i}] "
+            if c.contains(eye):
+                where = c.face_of(eye)
+                place = f"on the face {where} of" if where else "inside"
+                raise SceneError(f"camera.eye {list(eye)} is {place} cube[{i}] "
                                  f"(corner {list(c.corner)}, size {list(c.size)})")
         gap, what = self.clearance()
         if gap < MIN_CLEARANCE * extent:
             raise SceneError(f"camera.eye {list(self.camera.eye)} is {gap!r} from {what}, closer than "
                              f"{MIN_CLEARANCE:g} of the scene's size ({extent!r})")
+        rho = math.hypot(*eye)
+        if rho < MIN_CLEARANCE * extent:
+            raise SceneError(f"camera.eye {list(eye)} is {rho!r} from the world origin it looks at, "
+                             f"closer than {MIN_CLEARANCE:g} of the scene's size ({extent!r}): the "
+                             f"view direction E/|E| and T cannot be computed that close to the origin")
 
     def clearance(self) -> tuple[float, str]:
         """The distance from the camera to the nearest cube or the ground plane (seen from

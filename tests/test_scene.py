@@ -1,6 +1,7 @@
 """Scene validation: every bad value gets a clear error naming the field and the value."""
 import math
 
+import numpy as np
 import pytest
 
 import rasterjit as rj
@@ -115,9 +116,41 @@ def test_dataclass_api_validates_too():
         rj.render(rj.demo_scene(), shading="phong")
 
 
-def test_camera_on_a_cube_face_counts_as_inside():
-    with pytest.raises(rj.SceneError, match="inside cube"):
-        rj.Scene(camera=rj.Camera(eye=(50, 50, 110)), cubes=(rj.Cube(),))
+def test_camera_on_a_cube_face_is_rejected_as_on_it():
+    for eye, face in (((50, 50, 110), "z = 110"), ((100, 30, 20), "x = 100"), ((0, 0, 10), "x = 0")):
+        with pytest.raises(rj.SceneError) as e:
+            rj.Scene(camera=rj.Camera(eye=eye), cubes=(rj.Cube(),))
+        assert f"is on the face {face} of cube[1]" in str(e.value) and "inside" not in str(e.value)
+    with pytest.raises(rj.SceneError, match=r"is inside cube\[1\]"):
+        rj.Scene(camera=rj.Camera(eye=(50, 50, 50)), cubes=(rj.Cube(),))
+
+
+# Hypothesis found these: an eye a vanishing fraction of the scene's size from the origin
+# made NumPy warn (invalid multiply, divide by zero) inside render().
+@pytest.mark.parametrize("z", [4.43e-294, 5e-324])
+def test_an_eye_a_vanishing_distance_from_the_origin_is_rejected(z):
+    cubes = tuple(rj.Cube(corner=c, size=1.0) for c in ((1, 1, 0), (-2, -2, 0), (3, -1, 1)))
+    with pytest.raises(rj.SceneError) as e:
+        rj.Scene(camera=rj.Camera(eye=(0, 0, z), focal=4), screen=rj.Screen(1, 1), cubes=cubes)
+    msg = str(e.value)
+    assert msg.startswith(f"camera.eye [0.0, 0.0, {z!r}] is {z!r} from the world origin")
+    assert "closer than 1e-150 of the scene's size (4.0)" in msg
+
+
+@pytest.mark.filterwarnings("error::RuntimeWarning")
+@pytest.mark.parametrize("precision", ["float32", "float64"])
+def test_an_eye_just_beyond_the_limit_renders_without_a_warning(precision):
+    cubes = tuple(rj.Cube(corner=c, size=1.0) for c in ((1, 1, 0), (-2, -2, 0), (3, -1, 1)))
+    for z in (4.0 * 1.01e-150, 4e-100, 4e-30):
+        for w, h in ((1, 1), (7, 5)):
+            s = rj.Scene(camera=rj.Camera(eye=(0, 0, z), focal=4), screen=rj.Screen(w, h), cubes=cubes,
+                         light=rj.Light((1, 2, 3)), axes=rj.Axes(1.0), rays=rj.Rays())
+            try:
+                f = rj.render(s, "exact", precision=precision)
+            except rj.SceneError as e:   # float32's documented limit on the field of view
+                assert precision == "float32" and "use precision='float64'" in str(e)
+                continue
+            assert f.ids.min() >= -1 and np.isfinite(f.depth[f.ids >= 0]).all()
 
 
 def test_parse_size():
