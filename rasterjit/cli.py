@@ -11,7 +11,7 @@ import sys
 from pathlib import Path
 
 from . import __version__
-from .scene import Scene, SceneError, demo_scene, load_scene, parse_size
+from .scene import Scene, SceneError, demo_scene, load_scene, parse_size, save_scene
 
 EXIT_OK, EXIT_FAIL, EXIT_USAGE = 0, 1, 2
 
@@ -53,7 +53,16 @@ def cmd_demo(args: argparse.Namespace) -> int:
     scene = demo_scene()
     if args.size:
         scene = scene.with_size(*parse_size(args.size))
-    _render_to_png(scene, args.output, render_options(args))
+    if args.scene_out:
+        try:
+            save_scene(scene, args.scene_out)
+        except OSError as e:
+            raise CliError(f"cannot write {args.scene_out}: {e.strerror or e}") from None
+        print(f"wrote {args.scene_out} (the demo scene: edit it, then "
+              f"rasterjit render {args.scene_out} -o out.png)")
+        if args.output is None:
+            return EXIT_OK
+    _render_to_png(scene, args.output or "demo.png", render_options(args))
     return EXIT_OK
 
 
@@ -107,7 +116,10 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Render the seed's homework scene: camera (200, 200, 200), "
                                    "a cube of side 100 floating 10 above the ground, light "
                                    "(-20, 110, 200), ground, axes, ray casts and the shadow.")
-    p.add_argument("-o", "--output", default="demo.png", help="PNG to write (default demo.png)")
+    p.add_argument("-o", "--output", default=None,
+                   help="PNG to write (default demo.png; with --scene-out, only when given)")
+    p.add_argument("--scene-out", metavar="SCENE.toml",
+                   help="write the demo scene as a TOML scene file to edit and render")
     add_render_options(p)
     p.set_defaults(func=cmd_demo)
 

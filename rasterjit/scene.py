@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,7 +22,7 @@ from typing import Any
 
 __all__ = [
     "SceneError", "Camera", "Screen", "Light", "Ground", "Cube", "Axes", "Rays",
-    "Scene", "load_scene", "scene_from_dict", "parse_size", "MAX_PIXELS_SIDE",
+    "Scene", "load_scene", "save_scene", "scene_from_dict", "parse_size", "MAX_PIXELS_SIDE",
 ]
 
 #: Largest accepted screen side in pixels.
@@ -309,6 +310,16 @@ class Scene:
             big += [abs(x) + self.ground.size / 2 for x in self.ground.center]
         return max(big)
 
+    def to_toml(self) -> str:
+        """The scene as a TOML file of the README's schema, that :func:`load_scene` reads
+        back as an equal scene (whole numbers are written without a decimal point)."""
+        import tomli_w
+
+        text = tomli_w.dumps(_plain(self.to_dict()))
+        # tomli-w writes one array item a line; a scene's arrays are a few numbers each
+        return _ARRAY.sub(lambda m: "[" + ", ".join(m.group(1).split(",\n")).replace(" ", "")
+                          .replace(",", ", ") + "]", text)
+
     def with_size(self, width: int, height: int) -> "Scene":
         """The same scene on a ``width`` x ``height`` screen."""
         return dataclasses.replace(self, screen=dataclasses.replace(self.screen, width=width, height=height))
@@ -336,6 +347,26 @@ class Scene:
 
 # ---------------------------------------------------------------------------
 # TOML
+
+
+_ARRAY = re.compile(r"\[\n {4}([^\[\]]*?),\n\]")
+
+
+def _plain(value: Any) -> Any:
+    """`value` with every whole float within 2^53 as an int (200.0 -> 200), for files people
+    edit; float() of it is the same number."""
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, float) and value.is_integer() and abs(value) <= 2.0 ** 53:
+        return int(value)
+    return value
+
+
+def save_scene(scene: Scene, path: str | Path) -> None:
+    """Write `scene` as a TOML file (:meth:`Scene.to_toml`)."""
+    Path(path).write_text(scene.to_toml(), encoding="utf-8")
 
 
 _TABLES = {

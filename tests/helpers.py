@@ -25,7 +25,7 @@ def with_scale(scene: rj.Scene, scale: float) -> rj.Scene:
     return dataclasses.replace(scene, screen=dataclasses.replace(scene.screen, scale=scale))
 
 
-def run_cli(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
-    """Run the real console entry point in a fresh interpreter."""
+def run_cli(*args: str, timeout: float = 300, cwd=None) -> subprocess.CompletedProcess:
+    """Run the real console entry point in a fresh interpreter (in `cwd`, default this one's)."""
     return subprocess.run([sys.executable, "-m", "rasterjit", *args], capture_output=True,
-                          text=True, timeout=timeout)
+                          text=True, timeout=timeout, cwd=cwd)

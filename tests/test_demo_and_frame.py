@@ -1,15 +1,19 @@
 """The demo picture shows every element; Frame's outputs (PNG, RGB565) and post-processing."""
 import dataclasses
+import tomllib
+from pathlib import Path
 
 import numpy as np
 import pytest
 from PIL import Image
 
 import rasterjit as rj
-from rasterjit.frame import rgb_to_rgb565
+from rasterjit.color import rgb888_to_rgb565
 from rasterjit.kernels import to_levels
 
 from helpers import run_cli
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def _count(rgb, color):
@@ -23,6 +27,44 @@ def demo_png(tmp_path_factory):
     assert r.returncode == 0, r.stderr
     assert out.exists() and "wrote" in r.stdout
     return np.asarray(Image.open(out).convert("RGB"))
+
+
+def test_readme_scene_example_is_the_demo_scene():
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    section = text[text.index("### Scene files"):]
+    block = section[section.index("```toml\n") + 8:]
+    block = block[:block.index("```")]
+    assert rj.scene_from_dict(tomllib.loads(block)) == rj.demo_scene()
+
+
+def test_demo_scene_out_writes_the_demo_scene_to_edit(tmp_path, demo_png):
+    toml = tmp_path / "demo.toml"
+    r = run_cli("demo", "--scene-out", str(toml), cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert f"wrote {toml}" in r.stdout and list(tmp_path.iterdir()) == [toml]   # no PNG unasked
+    assert toml.read_text(encoding="utf-8") == rj.demo_scene().to_toml()
+    assert "eye = [200, 200, 200]" in toml.read_text(encoding="utf-8")
+    assert rj.load_scene(toml) == rj.demo_scene()
+    out = tmp_path / "out.png"
+    r = run_cli("render", str(toml), "-o", str(out))
+    assert r.returncode == 0, r.stderr
+    np.testing.assert_array_equal(np.asarray(Image.open(out).convert("RGB")), demo_png)
+    # both: the scene and the picture, of the size asked for
+    r = run_cli("demo", "--scene-out", str(toml), "-o", str(out), "--size", "64x48")
+    assert r.returncode == 0, r.stderr
+    assert rj.load_scene(toml) == rj.demo_scene().with_size(64, 48)
+    assert np.asarray(Image.open(out)).shape == (48, 64, 3)
+    r = run_cli("demo", "--scene-out", str(tmp_path / "no" / "dir.toml"))
+    assert r.returncode == 1 and "cannot write" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_scenes_write_toml_that_reads_back_equal(tmp_path):
+    s = rj.Scene(camera=rj.Camera(eye=(1e-30, 2.5, 1e90), focal=0.125), screen=rj.Screen(7, 5, scale=3.0),
+                 cubes=(rj.Cube(corner=(-1.5e-7, 3, 4), size=(1, 2, 3e17)), rj.Cube(corner=(9, 9, 9))),
+                 light=rj.Light((1 / 3, 2, 3)), ground=rj.Ground(size=2.0 ** 60), rays=rj.Rays())
+    assert rj.scene_from_dict(tomllib.loads(s.to_toml())) == s
+    rj.save_scene(s, tmp_path / "s.toml")
+    assert rj.load_scene(tmp_path / "s.toml") == s
 
 
 def test_demo_png_is_the_lcd_size(demo_png):
@@ -91,7 +133,7 @@ def test_save_png_and_repr(tmp_path, demo):
 def test_rgb565_packs_5_6_5_bits():
     rgb = np.array([[[255, 255, 255], [255, 0, 0], [0, 255, 0], [0, 0, 255], [8, 4, 8], [7, 3, 7]]],
                    dtype=np.uint8)
-    np.testing.assert_array_equal(rgb_to_rgb565(rgb),
+    np.testing.assert_array_equal(rgb888_to_rgb565(rgb),
                                   [[0xFFFF, 0xF800, 0x07E0, 0x001F, 0x0821, 0x0000]])
     f = rj.render(rj.demo_scene())
     v = f.rgb565()
@@ -133,9 +175,8 @@ def test_scene_without_light_is_drawn_unshaded_in_its_colours():
 
 
 def test_render_cli_with_size_and_shading(tmp_path, demo):
-    from test_seed_numbers import _toml
     scene = tmp_path / "s.toml"
-    scene.write_text(_toml(demo.to_dict()))
+    rj.save_scene(demo, scene)
     out = tmp_path / "o.png"
     r = run_cli("render", str(scene), "-o", str(out), "--shading", "exact", "--size", "64x48")
     assert r.returncode == 0, r.stderr

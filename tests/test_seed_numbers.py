@@ -116,20 +116,9 @@ def test_describe_has_the_seed_numbers(demo):
 
 def test_info_json_cli_has_the_seed_numbers(tmp_path, demo):
     path = tmp_path / "seed.toml"
-    path.write_text(_toml(demo.to_dict()))
+    rj.save_scene(demo, path)
     r = run_cli("info", str(path), "--json")
     assert r.returncode == 0, r.stderr
     _check_description(json.loads(r.stdout))
     r = run_cli("info", str(path))
     assert r.returncode == 0 and "-1.2222" in r.stdout and "246.6667" in r.stdout
-
-
-def _toml(d: dict) -> str:
-    """A tiny TOML writer for the scene schema (tables of numbers and lists)."""
-    out = []
-    for name, table in d.items():
-        rows = table if isinstance(table, list) else [table]
-        for row in rows:
-            out.append(f"[[{name}]]" if isinstance(table, list) else f"[{name}]")
-            out += [f"{k} = {v!r}" for k, v in row.items()]
-    return "\n".join(out) + "\n"

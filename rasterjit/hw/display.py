@@ -23,7 +23,7 @@ from . import protocol as P
 from numba import njit
 
 from .coding import code_blocks
-from .st7735 import rgb888_to_rgb565
+from ..color import rgb888_to_rgb565
 
 __all__ = ["Display", "FrameStats", "LinkError", "LinkTimeout", "DeviceRejected", "FrameError",
            "to_rgb565", "dirty_rects", "plan_frame", "wire_size"]

@@ -15,6 +15,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from ..color import rgb565_to_rgb888, rgb888_to_rgb565  # noqa: F401 - part of this module's API
+
 __all__ = ["ST7735", "GRAM_COLS", "GRAM_ROWS", "MADCTL_MY", "MADCTL_MX", "MADCTL_MV",
            "MADCTL_ML", "MADCTL_BGR", "MADCTL_MH", "ROTATIONS", "rgb565_to_rgb888",
            "rgb888_to_rgb565"]
@@ -27,20 +29,6 @@ ROTATIONS = (MADCTL_MX | MADCTL_MY, MADCTL_MY | MADCTL_MV, 0x00, MADCTL_MX | MAD
 SWRESET, SLPIN, SLPOUT, INVOFF, INVON, DISPOFF, DISPON = 0x01, 0x10, 0x11, 0x20, 0x21, 0x28, 0x29
 CASET, RASET, RAMWR, MADCTL, COLMOD = 0x2A, 0x2B, 0x2C, 0x36, 0x3A
 _BYTES_PER_GROUP = {0x03: (3, 2), 0x05: (2, 1), 0x06: (3, 1)}  # COLMOD -> (bytes, pixels)
-
-
-def rgb565_to_rgb888(px: np.ndarray) -> np.ndarray:
-    """(..., ) uint16 RGB565 -> (..., 3) uint8 by bit replication (lossless)."""
-    px = np.asarray(px, np.uint16)
-    r, g, b = (px >> 11) & 31, (px >> 5) & 63, px & 31
-    out = np.stack([(r << 3) | (r >> 2), (g << 2) | (g >> 4), (b << 3) | (b >> 2)], axis=-1)
-    return out.astype(np.uint8)
-
-
-def rgb888_to_rgb565(rgb: np.ndarray) -> np.ndarray:
-    """(..., 3) uint8 -> (...,) uint16 RGB565 (keeps the top bits)."""
-    rgb = np.asarray(rgb, np.uint16)
-    return ((rgb[..., 0] >> 3) << 11 | (rgb[..., 1] >> 2) << 5 | (rgb[..., 2] >> 3)).astype(np.uint16)
 
 
 @njit(cache=True)
