@@ -1,53 +1,76 @@
-"""Frame-sized buffers that are reused once nothing references them any more.
+"""Frame-sized buffers that are reused once nothing uses them any more.
 
 A 1920 x 1080 frame needs ~30 MB of fresh buffers (polygon index, shade, shadow mask, rgb,
 and the Frame's arrays when read).  Fresh memory of that size comes from the operating
 system as zeroed pages, and zeroing them cost more than the kernels that fill them (6 ms
-of a 17 ms frame, when it was 50 MB).  :func:`empty`
-hands out an array that an earlier frame used when that array is referenced by nothing but
-the pool: no Frame, no view, no memoryview, no image built on it (every numpy view and
-buffer export holds a reference to the array that owns the memory, so CPython's reference
-count tells).  Small arrays (below :data:`MIN_BYTES`) are not pooled: the allocator serves
-those from memory it keeps anyway.
+of a 17 ms frame, when it was 50 MB).  :func:`empty` therefore lends out blocks of memory
+and takes each back when the array it lent is gone.
+
+Ownership is explicit: every lent array is built on a small owner object of its own
+(:class:`_Lease`), which every view of the array, every buffer exported from it (a
+memoryview, an image built on it) and the array itself keep alive.  A ``weakref.finalize``
+on the owner gives the block back to the pool when the last of them goes, on any Python
+(no reference counts are read).  Small arrays (below :data:`MIN_BYTES`) are not pooled: the
+allocator serves those from memory it keeps anyway.
 """
 from __future__ import annotations
 
 import math
-import sys
 import threading
+import weakref
 
 import numpy as np
 
 #: Arrays smaller than this are allocated normally.
 MIN_BYTES = 1 << 20
-#: Bytes of arrays the pool keeps at most (the least recently used are let go first).
+#: Bytes of free blocks the pool keeps at most (the least recently freed are let go first).
 MAX_BYTES = 1 << 28
 
-_lock = threading.Lock()
-_kept: list[np.ndarray] = []
-# references to a pooled array that is free: the list slot, the loop variable, the argument
-_FREE = 3
+# reentrant: a block may come back (a finalizer run by the garbage collector) while this
+# thread is inside empty()
+_lock = threading.RLock()
+_free: list[np.ndarray] = []    # free blocks (1-D uint8), the most recently freed last
+
+
+class _Lease:
+    """The owner of one lent array's memory: numpy builds the array on this object's
+    ``__array_interface__``, so everything that uses the memory keeps it alive."""
+
+    __slots__ = ("__array_interface__", "block", "__weakref__")
+
+    def __init__(self, block: np.ndarray, shape: tuple[int, ...], dtype: np.dtype) -> None:
+        self.block = block
+        self.__array_interface__ = {"version": 3, "shape": shape, "typestr": dtype.str,
+                                    "descr": dtype.descr, "strides": None,
+                                    "data": (block.ctypes.data, False)}
+
+
+def _give_back(block: np.ndarray) -> None:
+    with _lock:
+        _free.append(block)
+        total = sum(b.nbytes for b in _free)
+        while total > MAX_BYTES and _free:
+            total -= _free.pop(0).nbytes
 
 
 def empty(shape: tuple[int, ...], dtype) -> np.ndarray:
-    """An uninitialised C-contiguous array, reusing a free pooled one when there is one."""
+    """An uninitialised C-contiguous array, on a free pooled block when there is one."""
     dtype = np.dtype(dtype)
     shape = tuple(int(n) for n in shape)
-    if math.prod(shape) * dtype.itemsize < MIN_BYTES:   # Python ints: no overflow
+    nbytes = math.prod(shape) * dtype.itemsize      # Python ints: no overflow
+    if nbytes < MIN_BYTES or dtype.hasobject:
         return np.empty(shape, dtype)
+    block = None
     with _lock:
-        for i in range(len(_kept)):
-            a = _kept[i]
-            if a.shape == shape and a.dtype == dtype and sys.getrefcount(a) == _FREE:
-                _kept.append(_kept.pop(i))   # most recently used last
-                return a
-            del a
-        fresh = np.empty(shape, dtype)
-        _kept.append(fresh)
-        total = sum(a.nbytes for a in _kept)
-        while total > MAX_BYTES and len(_kept) > 1:
-            total -= _kept.pop(0).nbytes
-        return fresh
+        for i in range(len(_free) - 1, -1, -1):      # the most recently freed first
+            if _free[i].nbytes == nbytes:
+                block = _free.pop(i)
+                break
+    if block is None:
+        block = np.empty(nbytes, np.uint8)
+    lease = _Lease(block, shape, dtype)
+    weakref.finalize(lease, _give_back, block).atexit = False
+    return np.asarray(lease)
 
 
 def full(shape: tuple[int, ...], value, dtype) -> np.ndarray:
@@ -58,6 +81,6 @@ def full(shape: tuple[int, ...], value, dtype) -> np.ndarray:
 
 
 def clear() -> None:
-    """Let go of every pooled array (they live on where something still uses them)."""
+    """Let go of every free block (blocks still lent out come back when they are freed)."""
     with _lock:
-        _kept.clear()
+        _free.clear()

@@ -4,12 +4,25 @@ from __future__ import annotations
 import io
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
+from typing import Any, Callable
 
 import numpy as np
 
+from .color import rgb888_to_rgb565
 
-@dataclass(eq=False)
+
+@dataclass
+class LazyArrays:
+    """How a :class:`Frame` makes ``ids`` and (``intensity``, ``depth``) the first time they
+    are read.  Both are picklable callables (module-level functions, their
+    ``functools.partial``, methods of picklable objects), so a Frame pickles before its
+    arrays are made too."""
+
+    ids: Callable[[], np.ndarray]
+    floats: Callable[[], tuple[np.ndarray, np.ndarray]]
+
+
+@dataclass(eq=False, repr=False)
 class Frame:
     """A rendered frame.
 
@@ -22,9 +35,11 @@ class Frame:
     - ``shadow`` (H, W) bool: ground pixels inside a cube's shadow.
     - ``scale``: pixels per projection-plane unit used (fitted when the scene gave none).
     - ``intensity_range``: (I_min, I_max) that post-processing mapped to (floor, 255).
+    - ``shading`` and ``options`` (precision, samples, lines, shadows): how it was rendered.
 
     ``ids``, ``intensity`` and ``depth`` are made from the kernels' buffers the first time they
-    are read (a frame only shown on an LCD never pays for their 44 bytes a pixel).
+    are read (a frame only shown on an LCD never pays for their 44 bytes a pixel); once all
+    three are made, the Frame lets go of those buffers.
     """
 
     rgb: np.ndarray
@@ -33,23 +48,31 @@ class Frame:
     intensity_range: tuple[float, float]
     shading: str = "bilinear"
     stages: tuple[str, ...] = field(default=())
-    make_ids: Callable[[], np.ndarray] | None = field(default=None, repr=False)
-    make_arrays: Callable[[], tuple[np.ndarray, np.ndarray]] | None = field(default=None, repr=False)
-    _ids: np.ndarray | None = field(default=None, repr=False)
-    _arrays: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)
+    options: dict[str, Any] = field(default_factory=dict)
+    arrays: LazyArrays | None = None
+    _ids: np.ndarray | None = None
+    _floats: tuple[np.ndarray, np.ndarray] | None = None
+
+    def __repr__(self) -> str:
+        opts = "".join(f", {k}={v!r}" for k, v in self.options.items())
+        return f"Frame({self.width} x {self.height}, shading={self.shading!r}{opts})"
+
+    def _made(self) -> None:
+        if self._ids is not None and self._floats is not None:
+            self.arrays = None   # the pass buffers behind them go back to the pool
 
     @property
     def ids(self) -> np.ndarray:
         if self._ids is None:
-            self._ids = self.make_ids()
-            self.make_ids = None
+            self._ids = self.arrays.ids()
+            self._made()
         return self._ids
 
     def _float_arrays(self) -> tuple[np.ndarray, np.ndarray]:
-        if self._arrays is None:
-            self._arrays = self.make_arrays()
-            self.make_arrays = None
-        return self._arrays
+        if self._floats is None:
+            self._floats = self.arrays.floats()
+            self._made()
+        return self._floats
 
     @property
     def intensity(self) -> np.ndarray:
@@ -70,7 +93,7 @@ class Frame:
     def rgb565(self) -> np.ndarray:
         """The picture as (H, W) uint16 RGB565 (5 bits red, 6 green, 5 blue), the ST7735's
         COLMOD 0x05 format; send each value high byte first."""
-        return rgb_to_rgb565(self.rgb)
+        return rgb888_to_rgb565(self.rgb)
 
     def png_bytes(self) -> bytes:
         """The picture encoded as PNG."""
@@ -86,12 +109,3 @@ class Frame:
 
     def _repr_png_(self) -> bytes:
         return self.png_bytes()
-
-
-def rgb_to_rgb565(rgb: np.ndarray) -> np.ndarray:
-    """(H, W, 3) uint8 -> (H, W) uint16 RGB565 by truncating each primary."""
-    rgb = np.asarray(rgb, dtype=np.uint8)
-    r = rgb[..., 0].astype(np.uint16) >> 3
-    g = rgb[..., 1].astype(np.uint16) >> 2
-    b = rgb[..., 2].astype(np.uint16) >> 3
-    return (r << 11) | (g << 5) | b

@@ -9,6 +9,7 @@ scene does not need at run time).
 from __future__ import annotations
 
 import contextlib
+import functools
 import math
 from dataclasses import dataclass
 
@@ -16,7 +17,7 @@ import numba
 import numpy as np
 
 from . import buffers, geometry, kernels
-from .frame import Frame
+from .frame import Frame, LazyArrays
 from .scene import Scene, SceneError
 
 SHADINGS = ("flat", "bilinear", "perspective", "exact")
@@ -160,8 +161,10 @@ def render(scene: Scene, shading: str = "bilinear", *, precision: str = "float64
             draw(rgb, ln.x0, ln.y0, ln.x1, ln.y1, ln.colors)
             stages.append("draw_lines_wu" if lines == "wu" else "draw_lines")
     return Frame(rgb=rgb, shadow=centre.shadow, scale=g.scale, intensity_range=i_range,
-                 shading=shading, stages=tuple(dict.fromkeys(stages)), make_ids=centre.ids,
-                 make_arrays=lambda: _float_arrays(centre, K, g.unit))
+                 shading=shading, stages=tuple(dict.fromkeys(stages)),
+                 options=dict(precision=precision, samples=samples, lines=lines, shadows=shadows),
+                 arrays=LazyArrays(ids=centre.ids,
+                                   floats=functools.partial(_float_arrays, centre, K, g.unit)))
 
 
 def _kernel(kernel, threads: int | None = None):

@@ -57,3 +57,52 @@ def test_small_arrays_and_held_arrays_are_not_pooled():
     del big
     assert _address(buffers.empty((1024, 1024), np.float64)) != addr   # the memoryview holds it
     del mv
+
+
+def _lent(shape=(1024, 1024), dtype=np.float64) -> np.ndarray:
+    buffers.clear()
+    return buffers.empty(shape, dtype)
+
+
+def test_whatever_is_built_on_a_lent_array_keeps_its_memory():
+    from PIL import Image
+    for keep in (lambda a: a[3:, ::2], lambda a: a.reshape(-1), lambda a: a.T, lambda a: np.asarray(a),
+                 lambda a: a.view(np.uint8), memoryview, lambda a: Image.frombuffer("L", (8192, 1024), a)):
+        a = _lent()
+        addr = _address(a)
+        kept = keep(a)
+        del a
+        gc.collect()
+        again = buffers.empty((1024, 1024), np.float64)
+        assert _address(again) != addr, keep
+        del kept
+        gc.collect()
+        # once everything built on it has gone, its memory is lent again
+        assert _address(buffers.empty((1024, 1024), np.float64)) == addr, keep
+        del again
+
+
+def test_an_array_in_a_reference_cycle_comes_back_when_the_cycle_is_collected():
+    a = _lent()
+    addr = _address(a)
+    cycle = [a]
+    cycle.append(cycle)
+    del a, cycle
+    gc.collect()
+    b = buffers.empty((1024, 1024), np.float64)
+    assert _address(b) == addr and b.flags.c_contiguous and b.flags.writeable and b.flags.aligned
+
+
+def test_blocks_are_lent_by_size_and_the_pool_is_bounded():
+    a = _lent((1024, 1024), np.float64)
+    addr = _address(a)
+    del a
+    b = buffers.empty((2048, 4096), np.uint8)      # the same 8 MiB, another shape and type
+    assert _address(b) == addr and b.shape == (2048, 4096) and b.dtype == np.uint8
+    del b
+    many = [buffers.empty((1 << 20,), np.uint8) for _ in range(buffers.MAX_BYTES // (1 << 20) + 8)]
+    del many
+    gc.collect()
+    assert sum(blk.nbytes for blk in buffers._free) <= buffers.MAX_BYTES
+    buffers.clear()
+    assert buffers._free == []
