@@ -375,8 +375,8 @@ def ground_shadow_hulls(lo: np.ndarray, hi: np.ndarray, Ps, square: np.ndarray
 
 def cone_facets(v: np.ndarray) -> np.ndarray:
     """Inward normals (k, 3) of the facets of the convex cone spanned by the vectors v (8, 3):
-    the planes through two of them with all the others on one side.  None for a cone that is
-    all of space (the apex inside the box)."""
+    the planes through two of them with all the others on one side; an empty (0, 3) array
+    for a cone that is all of space (the apex inside the box)."""
     vlen = np.sqrt(np.sum(v * v, axis=1))
     nrm = np.cross(v[_PAIR_I], v[_PAIR_J])
     nl = np.sqrt(np.sum(nrm * nrm, axis=1))
