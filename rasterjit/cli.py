@@ -1,4 +1,4 @@
-"""The ``rasterjit`` command line: demo, render, info (and flash/emulate from rasterjit.hw).
+"""The ``rasterjit`` command line: demo, render, info, bench, and flash/emulate (rasterjit.hw).
 
 Exit codes: 0 success, 1 a runtime failure (cannot write the output, a link that fails),
 2 bad input (a usage error or an invalid scene); errors go to stderr, without a traceback.
@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 
 from . import __version__
+from .hw.cli import _positive_float, _positive_int   # the argument types both CLIs share
 from .scene import Scene, SceneError, demo_scene, load_scene, parse_size, save_scene
 
 EXIT_OK, EXIT_FAIL, EXIT_USAGE = 0, 1, 2
@@ -42,17 +43,53 @@ def _render_to_png(scene: Scene, out: str, options: dict) -> None:
     print(f"wrote {out} ({frame.width} x {frame.height}, {shading} shading)")
 
 
+def _render_animation(scene: Scene, out: str, args: argparse.Namespace) -> None:
+    """--animate: the orbit of `flash --animate`, rendered into a GIF, an APNG or numbered PNGs."""
+    from tqdm import tqdm
+
+    from .animate import animation_kind, orbit_scenes, write_animation
+    from .render import render
+
+    animation_kind(out)                         # a bad name fails before any frame is rendered
+    frames = args.frames or DEFAULT_FRAMES
+    scenes = orbit_scenes(scene, args.animate, frames)
+    options = render_options(args)
+
+    def rendered():
+        with tqdm(total=frames, unit="frame", file=sys.stderr, disable=args.no_progress,
+                  dynamic_ncols=True) as bar:
+            for sc in scenes:
+                yield render(sc, **options).rgb
+                bar.update(1)
+
+    try:
+        written = write_animation(rendered(), out, fps=args.fps)
+    except OSError as e:
+        raise CliError(f"cannot write {e.filename or out}: {e.strerror or e}") from None
+    where = out if len(written) == 1 else f"{written[0]} .. {written[-1]}"
+    print(f"wrote {where} ({frames} frames, {args.animate} orbit, {scene.screen.width} x "
+          f"{scene.screen.height}, {options['shading']} shading)")
+
+
+def _write_output(scene: Scene, out: str, args: argparse.Namespace) -> None:
+    if args.frames is not None and not args.animate:
+        raise CliError("--frames needs --animate light|camera", EXIT_USAGE)
+    if args.animate:
+        _render_animation(scene, out, args)
+    else:
+        _render_to_png(scene, out, render_options(args))
+
+
+def _sized(scene: Scene, size: str | None) -> Scene:
+    return scene.with_size(*parse_size(size, "--size")) if size else scene
+
+
 def _scene_arg(path: str, size: str | None) -> Scene:
-    scene = load_scene(path)
-    if size:
-        scene = scene.with_size(*parse_size(size))
-    return scene
+    return _sized(load_scene(path), size)
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    scene = demo_scene()
-    if args.size:
-        scene = scene.with_size(*parse_size(args.size))
+    scene = _sized(demo_scene(), args.size)
     if args.scene_out:
         try:
             save_scene(scene, args.scene_out)
@@ -62,12 +99,12 @@ def cmd_demo(args: argparse.Namespace) -> int:
               f"rasterjit render {args.scene_out} -o out.png)")
         if args.output is None:
             return EXIT_OK
-    _render_to_png(scene, args.output or "demo.png", render_options(args))
+    _write_output(scene, args.output or "demo.png", args)
     return EXIT_OK
 
 
 def cmd_render(args: argparse.Namespace) -> int:
-    _render_to_png(_scene_arg(args.scene, args.size), args.output, render_options(args))
+    _write_output(_scene_arg(args.scene, args.size), args.output, args)
     return EXIT_OK
 
 
@@ -103,6 +140,22 @@ def add_render_options(p: argparse.ArgumentParser, size: bool = True) -> None:
                        "(overrides [screen] width and height)")
 
 
+def add_animation_options(p: argparse.ArgumentParser) -> None:
+    """--animate, --frames, --fps and --no-progress of render and demo."""
+    p.add_argument("--animate", choices=("light", "camera"),
+                   help="orbit the light or the camera about the z axis (the orbits of flash); -o "
+                        "is then a .gif, a .png (APNG) or numbered PNGs like frame_%%03d.png")
+    p.add_argument("--frames", type=_positive_int, default=None,
+                   help=f"frames of the animation (default {DEFAULT_FRAMES})")
+    p.add_argument("--fps", type=_positive_float, default=30.0,
+                   help="frames a second the animation file plays at (default 30)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+#: Frames of an orbit when --frames is not given (flash uses the same).
+DEFAULT_FRAMES = 120
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="rasterjit",
@@ -121,12 +174,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scene-out", metavar="SCENE.toml",
                    help="write the demo scene as a TOML scene file to edit and render")
     add_render_options(p)
+    add_animation_options(p)
     p.set_defaults(func=cmd_demo)
 
-    p = sub.add_parser("render", help="render a scene file to a PNG")
+    p = sub.add_parser("render", help="render a scene file to a PNG, or an orbit to an animation",
+                       description="Render SCENE to a PNG; with --animate, the light's or the "
+                                   "camera's orbit to a GIF, an APNG or numbered PNG files.")
     p.add_argument("scene", help="scene file (TOML)")
-    p.add_argument("-o", "--output", required=True, help="PNG to write")
+    p.add_argument("-o", "--output", required=True,
+                   help="PNG to write (with --animate: orbit.gif, orbit.png or frame_%%03d.png)")
     add_render_options(p)
+    add_animation_options(p)
     p.set_defaults(func=cmd_render)
 
     p = sub.add_parser("info", help="print T, every vertex through the pipeline, lambda, "
@@ -170,12 +228,12 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 
 def _register_optional(sub) -> None:
-    """Subcommands of the parts that live in their own packages (rasterjit.hw)."""
-    try:
-        from .hw import cli as hw_cli
-    except ImportError:
-        return
-    hw_cli.register(sub)
+    """Subcommands of the parts that live in their own packages (rasterjit.hw), given what
+    they share with this CLI: the rendering options and the orbits' frame count."""
+    from .hw import cli as hw_cli
+
+    hw_cli.register(sub, add_render_options=add_render_options, render_options=render_options,
+                    default_frames=DEFAULT_FRAMES)
 
 
 def main(argv: list[str] | None = None) -> int:

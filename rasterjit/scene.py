@@ -437,13 +437,15 @@ def load_scene(path: str | Path) -> Scene:
     return scene_from_dict(data)
 
 
-def parse_size(text: str) -> tuple[int, int]:
-    """Parse ``"WxH"`` (e.g. ``160x128``) into ``(W, H)``."""
+def parse_size(text: str, name: str = "size") -> tuple[int, int]:
+    """Parse ``"WxH"`` (e.g. ``160x128``) into ``(W, H)``; errors name `name` (the option
+    or field the text came from, e.g. ``"--size"``)."""
     parts = text.lower().split("x")
     if len(parts) != 2 or not all(p.strip().isdigit() for p in parts):
-        raise SceneError(f"size must look like WIDTHxHEIGHT (e.g. 160x128), got {text!r}")
+        raise SceneError(f"{name} must look like WIDTHxHEIGHT (e.g. 160x128), got {text!r}")
     w, h = (int(p) for p in parts)
-    return (_integer("width", w, 1, MAX_PIXELS_SIDE), _integer("height", h, 1, MAX_PIXELS_SIDE))
+    return (_integer(f"{name} width", w, 1, MAX_PIXELS_SIDE),
+            _integer(f"{name} height", h, 1, MAX_PIXELS_SIDE))
 
 
 def demo_scene() -> Scene:

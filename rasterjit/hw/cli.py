@@ -15,7 +15,10 @@ import math
 import sys
 import time
 from pathlib import Path
-from typing import Any, Iterator, Sequence
+from typing import Any, Callable, Iterator, Sequence
+
+from rasterjit.animate import check_orbit, orbit_scenes
+from rasterjit.scene import parse_size
 
 __all__ = ["register", "main", "orbit_scenes"]
 
@@ -24,25 +27,26 @@ class UsageError(ValueError):
     """Bad input on the command line (exit code 2)."""
 
 
-def register(subparsers: Any) -> None:
-    """Add ``flash`` and ``emulate`` to an argparse subparsers object."""
-    _add_flash(subparsers)
+def register(subparsers: Any, *, add_render_options: Callable[..., None],
+             render_options: Callable[[argparse.Namespace], dict], default_frames: int) -> None:
+    """Add ``flash`` and ``emulate`` to an argparse subparsers object; the main CLI
+    (rasterjit.cli) passes its rendering options and the orbits' default frame count."""
+    _add_flash(subparsers, add_render_options, render_options, default_frames)
     _add_emulate(subparsers)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Stand-alone entry point: ``python -m rasterjit.hw.cli flash|emulate ...``."""
-    parser = argparse.ArgumentParser(prog="rasterjit-hw", description="rasterjit hardware link")
-    register(parser.add_subparsers(dest="command", required=True))
-    args = parser.parse_args(argv)
-    return args.func(args)
+    """``python -m rasterjit.hw.cli flash|emulate ...``: the main CLI's ``rasterjit``."""
+    from rasterjit.cli import main as cli_main
+    return cli_main(argv)
 
 
 # ---------------------------------------------------------------------------
 # flash
 
 
-def _add_flash(subparsers: Any) -> None:
+def _add_flash(subparsers: Any, add_render_options: Callable[..., None],
+               render_options: Callable[[argparse.Namespace], dict], default_frames: int) -> None:
     p = subparsers.add_parser("flash", help="render a scene and show it on a board's LCD",
                               description="Render SCENE and send it to the board at --port "
                                           "(hw/PROTOCOL.md); --animate orbits the light or camera.")
@@ -51,7 +55,8 @@ def _add_flash(subparsers: Any) -> None:
                    help="pyserial URL: /dev/ttyUSB0, /dev/ttyACM0, socket://HOST:PORT, rfc2217://HOST:PORT")
     p.add_argument("--baud", type=_positive_int, default=921600, help="UART baud rate (default 921600)")
     p.add_argument("--animate", choices=("light", "camera"), help="orbit the light or the camera about the z axis")
-    p.add_argument("--frames", type=_positive_int, default=None, help="frames of the animation (default 120)")
+    p.add_argument("--frames", type=_positive_int, default=None,
+                   help=f"frames of the animation (default {default_frames})")
     p.add_argument("--fps", type=_positive_float, default=None, help="cap the frame rate")
     p.add_argument("--timeout", type=_positive_float, default=5.0, help="link timeout in seconds (default 5)")
     p.add_argument("--packet-size", type=_positive_int, default=None,
@@ -59,27 +64,8 @@ def _add_flash(subparsers: Any) -> None:
     p.add_argument("--raw", action="store_true", help="send raw RGB565 only (no qoi565 coding)")
     p.add_argument("--stats-json", metavar="PATH", help="write the statistics of the run as JSON")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    from rasterjit.cli import add_render_options
     add_render_options(p, size=False)  # the size is the panel's, from the handshake
-    p.set_defaults(func=flash_command)
-
-
-def orbit_scenes(scene: Any, what: str, frames: int) -> Iterator[Any]:
-    """``frames`` scenes with the light (or camera) turned about the z axis by 360/frames degrees each."""
-    from rasterjit.scene import Camera, Light
-    for i in range(frames):
-        a = 2 * math.pi * i / frames
-        if what == "light":
-            if scene.light is None:
-                raise UsageError("--animate light needs a scene with a [light]")
-            yield dataclasses.replace(scene, light=Light(position=_turn(scene.light.position, a)))
-        else:
-            yield dataclasses.replace(scene, camera=Camera(eye=_turn(scene.camera.eye, a), focal=scene.camera.focal))
-
-
-def _turn(p: tuple[float, float, float], a: float) -> tuple[float, float, float]:
-    c, s = math.cos(a), math.sin(a)
-    return (p[0] * c - p[1] * s, p[0] * s + p[1] * c, p[2])
+    p.set_defaults(func=flash_command, render_options=render_options, default_frames=default_frames)
 
 
 def flash_command(args: argparse.Namespace) -> int:
@@ -122,9 +108,10 @@ def _flash(args: argparse.Namespace) -> int:
     scene = _load(args.scene)
     if args.frames is not None and not args.animate:
         raise UsageError("--frames needs --animate light|camera")
-    from rasterjit.cli import render_options
-    render = functools.partial(_renderer(), **render_options(args))
-    frames = args.frames or (120 if args.animate else 1)
+    if args.animate:   # before the link opens: a scene that cannot orbit shows no progress bar
+        check_orbit(scene, args.animate)
+    render = functools.partial(_renderer(), **args.render_options(args))
+    frames = args.frames or (args.default_frames if args.animate else 1)
     run: dict[str, Any] = {"port": args.port, "scene": args.scene, "animate": args.animate, "frames": []}
     with Display(args.port, baudrate=args.baud, timeout=args.timeout, packet_size=args.packet_size,
                  codings="raw" if args.raw else "auto") as disp:
@@ -215,7 +202,7 @@ def _emulate_config(args: argparse.Namespace) -> None:
     from .device import DeviceConfig
     from .emulator import FaultConfig
     from .st7735 import MADCTL_BGR, ST7735
-    w, h = _size(args.size)
+    w, h = parse_size(args.size, "--size")
     madctl = args.madctl if args.madctl is not None else (0x60 if w >= h else 0xC0)
     if args.panel_bgr:
         madctl |= MADCTL_BGR
@@ -281,13 +268,6 @@ def _byte(text: str) -> int:
     if not 0 <= v <= 255:
         raise argparse.ArgumentTypeError(f"must be 0..255, got {text}")
     return v
-
-
-def _size(text: str) -> tuple[int, int]:
-    parts = text.lower().split("x")
-    if len(parts) != 2 or not all(p.isdigit() and int(p) > 0 for p in parts):
-        raise UsageError(f"--size must look like 160x128, got {text!r}")
-    return int(parts[0]), int(parts[1])
 
 
 def _pair(text: str, name: str) -> tuple[int, int]:
