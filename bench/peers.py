@@ -30,7 +30,6 @@ import subprocess
 import sys
 import tempfile
 import time
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
@@ -460,41 +459,11 @@ def stage_profile(scene: Any, threads: int, n: int = 30, warm: int = 5) -> dict[
 # start-up: a fresh `rasterjit render` process
 
 
-def _toml_value(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        if math.isnan(v):
-            return "nan"
-        if math.isinf(v):
-            return "inf" if v > 0 else "-inf"
-        return repr(v)
-    if isinstance(v, str):
-        return json.dumps(v)
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    raise TypeError(f"cannot write {type(v).__name__} as TOML")
-
-
 def scene_toml(data: dict[str, Any]) -> str:
-    """A ``Scene.to_dict()``-shaped dict (tables, arrays of tables, scalars, arrays) as TOML."""
-    lines: list[str] = []
-    for key, value in data.items():
-        if not isinstance(value, (dict, list)) or (isinstance(value, list) and not
-                                                   all(isinstance(x, dict) for x in value)):
-            lines.append(f"{key} = {_toml_value(value)}")
-    for key, value in data.items():
-        tables = [value] if isinstance(value, dict) else (
-            value if isinstance(value, list) and value and all(isinstance(x, dict) for x in value) else [])
-        for t in tables:
-            lines.append(f"\n[{key}]" if isinstance(value, dict) else f"\n[[{key}]]")
-            lines.extend(f"{k} = {_toml_value(v)}" for k, v in t.items())
-    text = "\n".join(lines).lstrip("\n") + "\n"
-    if tomllib.loads(text) != json.loads(json.dumps(data)):
-        raise AssertionError("scene_toml does not round-trip")
-    return text
+    """A ``Scene.to_dict()``-shaped dict as TOML (tomli-w)."""
+    import tomli_w
+
+    return tomli_w.dumps(data)
 
 
 def _cli_command() -> list[str]:
