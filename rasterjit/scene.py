@@ -449,7 +449,7 @@ def parse_size(text: str, name: str = "size") -> tuple[int, int]:
 
 
 def demo_scene() -> Scene:
-    """The seed's homework scene (CONVENTIONS): camera (200, 200, 200), a cube of
+    """The seed's homework scene (docs/conventions.md): camera (200, 200, 200), a cube of
     side 100 floating 10 above the ground (vertex (100, 100, 110)), light
     (-20, 110, 200), ground, axes, rays, at 160 x 128."""
     return Scene(
