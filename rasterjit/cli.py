@@ -6,6 +6,7 @@ Exit codes: 0 success, 1 a runtime failure (cannot write the output, a link that
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -52,8 +53,14 @@ def _render_animation(scene: Scene, out: str, args: argparse.Namespace) -> None:
 
     animation_kind(out)                         # a bad name fails before any frame is rendered
     frames = args.frames or DEFAULT_FRAMES
-    scenes = orbit_scenes(scene, args.animate, frames)
+    orbit_scenes(scene, args.animate, frames)   # and a scene that cannot orbit
     options = render_options(args)
+    if scene.screen.scale is None:
+        # every frame at the first one's fitted scale: a scale fitted frame by frame zooms
+        # in and out as the light or the camera goes round
+        fitted = render(scene, **options).scale
+        scene = dataclasses.replace(scene, screen=dataclasses.replace(scene.screen, scale=fitted))
+    scenes = orbit_scenes(scene, args.animate, frames)
 
     def rendered():
         with tqdm(total=frames, unit="frame", file=sys.stderr, disable=args.no_progress,

@@ -80,15 +80,25 @@ def test_render_animate_writes_an_apng_of_the_orbit_with_the_options(tmp_path, d
     assert r.returncode == 0, r.stderr
     assert "4/4" in r.stderr                              # the progress bar, on stderr
     assert f"wrote {out} (4 frames, light orbit, 64 x 48, exact shading)" in r.stdout
-    want = [rj.render(sc, "exact", lines="wu").rgb
-            for sc in orbit_scenes(rj.demo_scene().with_size(64, 48), "light", 4)]
+    scene = rj.demo_scene().with_size(64, 48)
+    first = rj.render(scene, "exact", lines="wu")
+    want = [rj.render(sc, "exact", lines="wu") for sc in orbit_scenes(_at_scale(scene, first.scale), "light", 4)]
     got = _frames(out)
-    assert len(got) == 4 and all(np.array_equal(g, w) for g, w in zip(got, want))
-    assert not np.array_equal(want[0], want[1])
+    assert len(got) == 4 and all(np.array_equal(g, w.rgb) for g, w in zip(got, want))
+    assert np.array_equal(got[0], first.rgb) and not np.array_equal(got[0], got[1])
+    # the first frame's fitted scale holds: the camera stands still, so the cube does too
+    assert all(np.array_equal(w.ids == 1, first.ids == 1) for w in want)
+    assert {round(rj.render(sc).scale, 3) for sc in orbit_scenes(scene, "light", 4)} != {round(first.scale, 3)}
+
+
+def _at_scale(scene, scale):
+    import dataclasses
+    return dataclasses.replace(scene, screen=dataclasses.replace(scene.screen, scale=scale))
 
 
 def test_render_animate_writes_a_gif_and_a_numbered_sequence(tmp_path, demo_toml):
-    want = [rj.render(sc).rgb for sc in orbit_scenes(rj.demo_scene(), "camera", 3)]
+    fitted = rj.render(rj.demo_scene()).scale
+    want = [rj.render(sc).rgb for sc in orbit_scenes(_at_scale(rj.demo_scene(), fitted), "camera", 3)]
     gif = tmp_path / "orbit.gif"
     r = run_cli("render", str(demo_toml), "--animate", "camera", "--frames", "3", "--fps", "20",
                 "--no-progress", "-o", str(gif))
