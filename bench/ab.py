@@ -125,12 +125,10 @@ def cold_starts(dest: Path, names: list[str], rounds: int, progress: bool) -> li
 
 
 def _bar(total: int, progress: bool) -> Any:
+    """A tqdm bar on stderr (a dependency of rasterjit), or None without progress."""
     if not progress:
         return None
-    try:
-        import tqdm
-    except ImportError:
-        return None
+    import tqdm
     return tqdm.tqdm(total=total, file=sys.stderr, unit="round")
 
 

@@ -792,22 +792,19 @@ def growth_plot(cases: dict[str, list[Case]], path: Path) -> str | None:
 
 
 class _Progress:
+    """A tqdm bar on stderr (a dependency of rasterjit), one step a case."""
+
     def __init__(self, total: int) -> None:
-        tqdm = _optional("tqdm")
-        self.bar = tqdm.tqdm(total=total, file=sys.stderr, unit="case") if tqdm else None
-        self.i, self.total = 0, total
+        from tqdm import tqdm
+
+        self.bar = tqdm(total=total, file=sys.stderr, unit="case")
 
     def step(self, label: str) -> None:
-        self.i += 1
-        if self.bar is not None:
-            self.bar.set_description(label[:40])
-            self.bar.update(1)
-        else:
-            print(f"[{self.i}/{self.total}] {label}", file=sys.stderr, flush=True)
+        self.bar.set_description(label[:40])
+        self.bar.update(1)
 
     def close(self) -> None:
-        if self.bar is not None:
-            self.bar.close()
+        self.bar.close()
 
 
 def _parse_sizes(values: list[str]) -> list[tuple[int, int]]:

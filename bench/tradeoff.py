@@ -254,39 +254,21 @@ def machine_info(threads: int) -> dict[str, Any]:
 
 
 class Progress:
-    """tqdm when installed, else a counter on stderr."""
+    """A tqdm bar on stderr (a dependency of rasterjit); nothing shown when not enabled."""
 
     def __init__(self, total: int, enabled: bool = True):
-        self.total, self.n, self.enabled = total, 0, enabled
-        self._bar = None
-        if enabled:
-            try:
-                from tqdm import tqdm
-                self._bar = tqdm(total=total, unit="render", file=sys.stderr, dynamic_ncols=True)
-            except ImportError:
-                pass
-        self._last = 0.0
+        from tqdm import tqdm
+
+        self._bar = tqdm(total=total, unit="render", file=sys.stderr, dynamic_ncols=True,
+                         disable=not enabled)
 
     def update(self, k: int = 1, what: str = "") -> None:
-        self.n += k
-        if not self.enabled:
-            return
-        if self._bar is not None:
-            if what:
-                self._bar.set_description_str(what, refresh=False)
-            self._bar.update(k)
-            return
-        now = time.monotonic()
-        if now - self._last > 0.5 or self.n >= self.total:
-            self._last = now
-            sys.stderr.write(f"\r[{self.n}/{self.total}] {what[:60]:<60}")
-            sys.stderr.flush()
+        if what:
+            self._bar.set_description_str(what, refresh=False)
+        self._bar.update(k)
 
     def close(self) -> None:
-        if self._bar is not None:
-            self._bar.close()
-        elif self.enabled:
-            sys.stderr.write("\n")
+        self._bar.close()
 
 
 # ---------------------------------------------------------------------------
