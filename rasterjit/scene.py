@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,7 +22,7 @@ from typing import Any
 
 __all__ = [
     "SceneError", "Camera", "Screen", "Light", "Ground", "Cube", "Axes", "Rays",
-    "Scene", "load_scene", "scene_from_dict", "parse_size", "MAX_PIXELS_SIDE",
+    "Scene", "load_scene", "save_scene", "scene_from_dict", "parse_size", "MAX_PIXELS_SIDE",
 ]
 
 #: Largest accepted screen side in pixels.
@@ -30,8 +31,9 @@ MAX_PIXELS_SIDE = 16384
 MAX_LENGTH = 1e100
 #: Smallest accepted size of a whole scene: its largest coordinate (keeps 1/r^2 finite).
 MIN_EXTENT = 1e-100
-#: Smallest accepted distance from the camera to a surface, relative to the scene's size
-#: (closer, 1/z_v across the screen spans more than float64 can hold).
+#: Smallest accepted distance from the camera to a surface, and from the camera to the
+#: world origin it looks at, relative to the scene's size (closer, 1/z_v across the screen
+#: spans more than float64 can hold, and |E|^2 in the scene's units underflows).
 MIN_CLEARANCE = 1e-150
 
 
@@ -208,6 +210,14 @@ class Cube:
         """True when ``p`` lies inside the box or on its boundary."""
         return all(lo <= x <= hi for lo, x, hi in zip(self.corner, p, self.far_corner))
 
+    def face_of(self, p: tuple[float, float, float]) -> str | None:
+        """For a point of the box, the plane of a face it lies on (``"z = 110"``), or None
+        when it is strictly inside."""
+        for axis, lo, x, hi in zip("xyz", self.corner, p, self.far_corner):
+            if x == lo or x == hi:
+                return f"{axis} = {_fmt(x)}"
+        return None
+
 
 @dataclass(frozen=True)
 class Axes:
@@ -255,14 +265,22 @@ class Scene:
         if extent < MIN_EXTENT:
             raise SceneError(f"the scene is too small: its largest coordinate is {extent!r}, "
                              f"at least {MIN_EXTENT:g} is needed")
+        eye = self.camera.eye
         for i, c in enumerate(self.cubes, start=1):
-            if c.contains(self.camera.eye):
-                raise SceneError(f"camera.eye {list(self.camera.eye)} is inside cube[{i}] "
+            if c.contains(eye):
+                where = c.face_of(eye)
+                place = f"on the face {where} of" if where else "inside"
+                raise SceneError(f"camera.eye {list(eye)} is {place} cube[{i}] "
                                  f"(corner {list(c.corner)}, size {list(c.size)})")
         gap, what = self.clearance()
         if gap < MIN_CLEARANCE * extent:
             raise SceneError(f"camera.eye {list(self.camera.eye)} is {gap!r} from {what}, closer than "
                              f"{MIN_CLEARANCE:g} of the scene's size ({extent!r})")
+        rho = math.hypot(*eye)
+        if rho < MIN_CLEARANCE * extent:
+            raise SceneError(f"camera.eye {list(eye)} is {rho!r} from the world origin it looks at, "
+                             f"closer than {MIN_CLEARANCE:g} of the scene's size ({extent!r}): the "
+                             f"view direction E/|E| and T cannot be computed that close to the origin")
 
     def clearance(self) -> tuple[float, str]:
         """The distance from the camera to the nearest cube or the ground plane (seen from
@@ -292,6 +310,16 @@ class Scene:
             big += [abs(x) + self.ground.size / 2 for x in self.ground.center]
         return max(big)
 
+    def to_toml(self) -> str:
+        """The scene as a TOML file of the README's schema, that :func:`load_scene` reads
+        back as an equal scene (whole numbers are written without a decimal point)."""
+        import tomli_w
+
+        text = tomli_w.dumps(_plain(self.to_dict()))
+        # tomli-w writes one array item a line; a scene's arrays are a few numbers each
+        return _ARRAY.sub(lambda m: "[" + ", ".join(m.group(1).split(",\n")).replace(" ", "")
+                          .replace(",", ", ") + "]", text)
+
     def with_size(self, width: int, height: int) -> "Scene":
         """The same scene on a ``width`` x ``height`` screen."""
         return dataclasses.replace(self, screen=dataclasses.replace(self.screen, width=width, height=height))
@@ -319,6 +347,26 @@ class Scene:
 
 # ---------------------------------------------------------------------------
 # TOML
+
+
+_ARRAY = re.compile(r"\[\n {4}([^\[\]]*?),\n\]")
+
+
+def _plain(value: Any) -> Any:
+    """`value` with every whole float within 2^53 as an int (200.0 -> 200), for files people
+    edit; float() of it is the same number."""
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, float) and value.is_integer() and abs(value) <= 2.0 ** 53:
+        return int(value)
+    return value
+
+
+def save_scene(scene: Scene, path: str | Path) -> None:
+    """Write `scene` as a TOML file (:meth:`Scene.to_toml`)."""
+    Path(path).write_text(scene.to_toml(), encoding="utf-8")
 
 
 _TABLES = {
@@ -389,17 +437,19 @@ def load_scene(path: str | Path) -> Scene:
     return scene_from_dict(data)
 
 
-def parse_size(text: str) -> tuple[int, int]:
-    """Parse ``"WxH"`` (e.g. ``160x128``) into ``(W, H)``."""
+def parse_size(text: str, name: str = "size") -> tuple[int, int]:
+    """Parse ``"WxH"`` (e.g. ``160x128``) into ``(W, H)``; errors name `name` (the option
+    or field the text came from, e.g. ``"--size"``)."""
     parts = text.lower().split("x")
     if len(parts) != 2 or not all(p.strip().isdigit() for p in parts):
-        raise SceneError(f"size must look like WIDTHxHEIGHT (e.g. 160x128), got {text!r}")
+        raise SceneError(f"{name} must look like WIDTHxHEIGHT (e.g. 160x128), got {text!r}")
     w, h = (int(p) for p in parts)
-    return (_integer("width", w, 1, MAX_PIXELS_SIDE), _integer("height", h, 1, MAX_PIXELS_SIDE))
+    return (_integer(f"{name} width", w, 1, MAX_PIXELS_SIDE),
+            _integer(f"{name} height", h, 1, MAX_PIXELS_SIDE))
 
 
 def demo_scene() -> Scene:
-    """The seed's homework scene (CONVENTIONS): camera (200, 200, 200), a cube of
+    """The seed's homework scene (docs/conventions.md): camera (200, 200, 200), a cube of
     side 100 floating 10 above the ground (vertex (100, 100, 110)), light
     (-20, 110, 200), ground, axes, rays, at 160 x 128."""
     return Scene(
