@@ -6,12 +6,12 @@ are imported side by side (each git revision's ``rasterjit`` package extracted u
 own name, with its own Numba cache) and their frames alternate, so a drift hits both alike;
 the result is the ratio of their medians.
 
-    python bench/ab.py 145c763                 # that commit against the working tree
-    python bench/ab.py HEAD~3 HEAD --size 160x128 --threads 1
-    python bench/ab.py HEAD --cubes 100 --size 640x480
-    python bench/ab.py HEAD --cold             # start-up with an empty Numba cache instead
+    python3 -m bench.ab 145c763                # that commit against the working tree
+    python3 -m bench.ab HEAD~3 HEAD --size 160x128 --threads 1
+    python3 -m bench.ab HEAD --cubes 100 --size 640x480
+    python3 -m bench.ab HEAD --cold            # start-up with an empty Numba cache instead
 
-Or ``rasterjit bench ab ...``.  Exit codes: 0 done, 2 bad arguments or a revision git does
+Run from the checkout's root (or ``python3 bench/ab.py ...``).  Exit codes: 0 done, 2 bad arguments or a revision git does
 not know.
 """
 from __future__ import annotations
@@ -29,10 +29,11 @@ from pathlib import Path
 from types import ModuleType
 from typing import Any
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import peers  # noqa: E402  (bench/ beside this file)
-
 ROOT = Path(__file__).resolve().parent.parent
+if __package__ in (None, ""):   # run as a file (python3 bench/ab.py): the checkout first
+    sys.path.insert(0, str(ROOT))
+
+from bench import peers  # noqa: E402
 WORKTREE = "worktree"
 
 
@@ -152,7 +153,7 @@ def _positive(text: str) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="rasterjit bench ab", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(prog="python3 -m bench.ab", description=__doc__.split("\n\n")[0])
     p.add_argument("a", help=f"version A: a git revision, or {WORKTREE!r}")
     p.add_argument("b", nargs="?", default=WORKTREE,
                    help=f"version B: a git revision, or {WORKTREE!r} (default: the files as they are)")

@@ -11,8 +11,16 @@ and no handedness flip of a GL "look-at" is involved.
 The fragment shader evaluates the seed's diffuse term per pixel in world coordinates,
 ``I = K cos(phi) / |r|^2`` with ``r = P_s - P``, Lambert-clamped (``n . r <= 0 -> 0``); no
 shadows.  Depth test on, back faces culled (cubes are closed and convex, the ground is
-one-sided and faces +z), 4x float32 colour target: RGB = intensity, A = object id
-(-1 background, 0 ground, k cube k), read back with ``fbo.read_into`` into numpy.
+one-sided and faces +z).  Two colour targets:
+
+- ``"rgba8"`` (the timed peer): what a user of llvmpipe does for an 8-bit picture like ours.
+  The shader maps ``I`` linearly as rasterjit's post-processing does
+  (``[I_min, I_max] -> [floor, 255]``, a fixed range given or taken from one float frame),
+  into an RGBA8 renderbuffer (A = object id + 1, 0 background), read back with
+  ``fbo.read_into`` into a preallocated uint8 array: 4 bytes a pixel.
+- ``"float"``: 4x float32, RGB = intensity, A = object id (-1 background, 0 ground, k cube
+  k), 16 bytes a pixel read back: the exact numbers, for the correctness comparison
+  (tests/test_peers_agree.py) and as a labelled extra row of the benchmark.
 
 Set ``LP_NUM_THREADS`` before the first context is created (see :func:`create_context`).
 """
@@ -20,14 +28,16 @@ from __future__ import annotations
 
 import math
 import os
-import time
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 __all__ = ["LlvmpipeUnavailable", "view_matrix", "clip_matrix", "scene_triangles",
-           "LlvmpipeRenderer", "create_context", "gl_info"]
+           "LlvmpipeRenderer", "GLFrame", "GLPicture", "TARGETS", "create_context", "gl_info"]
+
+#: The colour targets of :class:`LlvmpipeRenderer`: bytes a pixel read back.
+TARGETS = {"rgba8": 4, "float": 16}
 
 
 class LlvmpipeUnavailable(RuntimeError):
@@ -129,7 +139,7 @@ void main() {
 }
 """
 
-_FRAGMENT = """
+_DIFFUSE = """
 #version 330
 uniform vec3 light;
 uniform int has_light;
@@ -138,12 +148,30 @@ flat in vec3 v_normal;
 flat in vec3 v_k;
 flat in float v_id;
 out vec4 f_color;
-void main() {
+vec3 diffuse() {
     vec3 r = light - v_pos;
     float r2 = dot(r, r);
     float c = dot(v_normal, r) / (length(v_normal) * sqrt(r2));
-    vec3 i = (has_light == 1 && c > 0.0) ? v_k * (c / r2) : vec3(0.0);
-    f_color = vec4(i, v_id);
+    return (has_light == 1 && c > 0.0) ? v_k * (c / r2) : vec3(0.0);
+}
+"""
+
+#: float target: the intensity itself and the id
+_FRAGMENT_FLOAT = _DIFFUSE + """
+void main() {
+    f_color = vec4(diffuse(), v_id);
+}
+"""
+
+#: RGBA8 target: levels (floor + gain (I - i_min)) / 255, as post-processing maps them
+#: (the unorm conversion rounds to the nearest of 0..255); A = id + 1 (0 is the background)
+_FRAGMENT_RGBA8 = _DIFFUSE + """
+uniform float i_min;
+uniform float gain;
+uniform float floor_level;
+void main() {
+    vec3 level = (floor_level + gain * (diffuse() - i_min)) / 255.0;
+    f_color = vec4(clamp(level, 0.0, 1.0), min(v_id + 1.0, 255.0) / 255.0);
 }
 """
 
@@ -186,21 +214,40 @@ def gl_info() -> dict[str, str]:
 
 @dataclass
 class GLFrame:
-    """One read-back frame: ``intensity`` (H,W,3) float32, ``ids`` (H,W) int32, rows top-first."""
+    """One float frame: ``intensity`` (H,W,3) float32, ``ids`` (H,W) int32, rows top-first."""
 
     intensity: np.ndarray
     ids: np.ndarray
 
 
+@dataclass
+class GLPicture:
+    """One RGBA8 frame: ``rgb`` (H,W,3) uint8 levels, ``ids`` (H,W) int32 (-1 background,
+    254 for every id from 254 on), rows top-first."""
+
+    rgb: np.ndarray
+    ids: np.ndarray
+
+
 class LlvmpipeRenderer:
-    """Render one scene repeatedly; geometry and target are uploaded/allocated once.
+    """Render one scene repeatedly; geometry, target and read-back array are made once.
 
     ``scale`` is pixels per projection-plane unit (required: the automatic fit is
-    rasterjit's).  :meth:`frame` is the timed unit: clear, draw, finish, read-back."""
+    rasterjit's).  ``target`` is ``"rgba8"`` or ``"float"`` (see the module docstring);
+    for ``"rgba8"``, ``intensity_range`` = (I_min, I_max) is mapped to (``floor``, 255), as
+    rasterjit's post-processing maps its frame's range (default: the range of one float
+    frame of the scene's surfaces).  :meth:`frame` is the timed unit: clear, draw, finish,
+    read-back."""
 
-    def __init__(self, scene: Any, scale: float, threads: int | None = 2) -> None:
+    def __init__(self, scene: Any, scale: float, threads: int | None = 2, target: str = "rgba8",
+                 intensity_range: tuple[float, float] | None = None, floor: float = 20.0) -> None:
         import moderngl
+        if target not in TARGETS:
+            raise ValueError(f"target must be one of {sorted(TARGETS)}, got {target!r}")
+        if not (isinstance(scale, (int, float)) and math.isfinite(scale) and scale > 0):
+            raise ValueError(f"scale must be a finite number > 0, got {scale!r}")
         self.ctx = ctx = create_context(threads)
+        self.target = target
         self.width, self.height = int(scene.screen.width), int(scene.screen.height)
         tris = scene_triangles(scene)
         eye = tuple(scene.camera.eye)
@@ -208,55 +255,91 @@ class LlvmpipeRenderer:
         zv = (t[2, :3] @ tris[:, :3].T.astype(np.float64) + t[2, 3]) if len(tris) else np.ones(1)
         far = max(float(zv.max()), 1.0) * 1.01 + 1.0
         near = far * 1e-4
-        m = clip_matrix(eye, scene.camera.focal, self.width, self.height, scale, near, far)
-        self.prog = ctx.program(vertex_shader=_VERTEX, fragment_shader=_FRAGMENT)
-        self.prog["mvp"].write(m.T.astype(np.float32).tobytes())  # GL is column-major
-        light = scene.light.position if scene.light is not None else (0.0, 0.0, 0.0)
-        self.prog["light"].value = tuple(float(c) for c in light)
-        self.prog["has_light"].value = int(scene.light is not None)
+        self._mvp = clip_matrix(eye, scene.camera.focal, self.width, self.height, scale, near, far)
+        self._light = scene.light
         self.n_vertices = len(tris)
         self.vbo = ctx.buffer(tris.tobytes() if len(tris) else b"\0" * 40)
-        self.vao = ctx.vertex_array(self.prog, [(self.vbo, "3f 3f 3f 1f",
-                                                 "in_pos", "in_normal", "in_k", "in_id")])
-        size = (self.width, self.height)
-        self.fbo = ctx.framebuffer(color_attachments=[ctx.renderbuffer(size, components=4, dtype="f4")],
-                                   depth_attachment=ctx.depth_renderbuffer(size))
         # T is a mirror (det -1): world CCW-from-outside stays CCW in window space
         self.front_face = "ccw" if np.linalg.det(t[:3, :3]) < 0 else "cw"
-        self._buf = np.empty((self.height, self.width, 4), dtype=np.float32)
         self._moderngl = moderngl
+        self.prog, self.vao = self._program(_FRAGMENT_FLOAT if target == "float" else _FRAGMENT_RGBA8)
+        size = (self.width, self.height)
+        dtype = "f4" if target == "float" else "f1"
+        self.fbo = ctx.framebuffer(color_attachments=[ctx.renderbuffer(size, components=4, dtype=dtype)],
+                                   depth_attachment=ctx.depth_renderbuffer(size))
+        self._buf = np.empty((self.height, self.width, 4), np.float32 if target == "float" else np.uint8)
+        self._clear = (0.0, 0.0, 0.0, -1.0) if target == "float" else (0.0, 0.0, 0.0, 0.0)
+        if target == "rgba8":
+            if intensity_range is None:
+                intensity_range = self._float_range()
+            i_min, i_max = (float(v) for v in intensity_range)
+            if not (math.isfinite(i_min) and math.isfinite(i_max)):
+                raise ValueError(f"intensity_range must be finite, got {intensity_range!r}")
+            self.intensity_range = (i_min, i_max)
+            self.prog["i_min"].value = i_min
+            self.prog["gain"].value = (255.0 - floor) / (i_max - i_min) if i_max > i_min else 0.0
+            self.prog["floor_level"].value = float(floor)
 
-    def frame(self) -> np.ndarray:
-        """Draw + finish + read-back one frame; returns the raw (H,W,4) float32 buffer
-        (bottom row first, as GL stores it)."""
+    def _program(self, fragment: str) -> tuple[Any, Any]:
+        prog = self.ctx.program(vertex_shader=_VERTEX, fragment_shader=fragment)
+        prog["mvp"].write(self._mvp.T.astype(np.float32).tobytes())  # GL is column-major
+        light = self._light.position if self._light is not None else (0.0, 0.0, 0.0)
+        prog["light"].value = tuple(float(c) for c in light)
+        prog["has_light"].value = int(self._light is not None)
+        vao = self.ctx.vertex_array(prog, [(self.vbo, "3f 3f 3f 1f", "in_pos", "in_normal", "in_k", "in_id")])
+        return prog, vao
+
+    def _draw(self, fbo: Any, vao: Any, clear: tuple[float, float, float, float]) -> None:
         ctx = self.ctx
-        self.fbo.use()
+        fbo.use()
         ctx.enable(self._moderngl.DEPTH_TEST | self._moderngl.CULL_FACE)
         ctx.front_face = self.front_face
-        self.fbo.clear(0.0, 0.0, 0.0, -1.0, depth=1.0)
+        fbo.clear(*clear, depth=1.0)
         if self.n_vertices:
-            self.vao.render(self._moderngl.TRIANGLES, vertices=self.n_vertices)
+            vao.render(self._moderngl.TRIANGLES, vertices=self.n_vertices)
         ctx.finish()
-        self.fbo.read_into(self._buf, components=4, dtype="f4")
+
+    def _float_range(self) -> tuple[float, float]:
+        """(I_min, I_max) over every channel of the surface pixels of one float frame."""
+        ctx = self.ctx
+        size = (self.width, self.height)
+        prog, vao = self._program(_FRAGMENT_FLOAT)
+        fbo = ctx.framebuffer(color_attachments=[ctx.renderbuffer(size, components=4, dtype="f4")],
+                              depth_attachment=ctx.depth_renderbuffer(size))
+        try:
+            self._draw(fbo, vao, (0.0, 0.0, 0.0, -1.0))
+            buf = np.empty((self.height, self.width, 4), np.float32)
+            fbo.read_into(buf, components=4, dtype="f4")
+        finally:
+            for obj in (vao, fbo, prog):
+                obj.release()
+        surface = buf[..., :3][buf[..., 3] > -0.5]
+        return (float(surface.min()), float(surface.max())) if surface.size else (0.0, 0.0)
+
+    def frame(self) -> np.ndarray:
+        """Clear + draw + finish + read-back of one frame into the preallocated (H,W,4)
+        array (uint8 for "rgba8", float32 for "float"; bottom row first, as GL stores it)."""
+        self._draw(self.fbo, self.vao, self._clear)
+        self.fbo.read_into(self._buf, components=4, dtype="f4" if self.target == "float" else "f1")
         return self._buf
 
     def render(self) -> GLFrame:
-        """One frame as top-row-first intensity and ids arrays (copies)."""
+        """One float frame as top-row-first intensity and ids arrays (copies); "float" only."""
+        if self.target != "float":
+            raise ValueError("render() reads a float target; this renderer's is "
+                             f"{self.target!r} (use picture())")
         buf = self.frame()[::-1]
         return GLFrame(intensity=np.ascontiguousarray(buf[..., :3]),
                        ids=np.rint(buf[..., 3]).astype(np.int32))
+
+    def picture(self) -> GLPicture:
+        """One RGBA8 frame as top-row-first levels and ids arrays (copies); "rgba8" only."""
+        if self.target != "rgba8":
+            raise ValueError(f"picture() reads an RGBA8 target; this renderer's is {self.target!r}")
+        buf = self.frame()[::-1]
+        return GLPicture(rgb=np.ascontiguousarray(buf[..., :3]), ids=buf[..., 3].astype(np.int32) - 1)
 
     def release(self) -> None:
         """Free the GL objects (the context stays)."""
         for obj in (self.vao, self.vbo, self.fbo, self.prog):
             obj.release()
-
-
-def time_frames(renderer: LlvmpipeRenderer, n: int) -> list[float]:
-    """Wall times of ``n`` consecutive frames (seconds)."""
-    out = []
-    for _ in range(n):
-        t0 = time.perf_counter()
-        renderer.frame()
-        out.append(time.perf_counter() - t0)
-    return out

@@ -1,4 +1,4 @@
-"""rasterjit against real peers, measured alternately in one process run (issue 5).
+"""rasterjit against real peers, measured alternately in one process run (issues 5, 12, 13).
 
 Every benchmark is a *case*: ours and each installed peer as plain zero-argument
 functions.  After warm-up (JIT compile, caches) the runner calls them round-robin (an
@@ -10,9 +10,11 @@ one), and the reported time is the median of the samples.  Ratios are
 ours / peer from the same run.  A peer that is not installed is reported as skipped with
 the reason; nothing is ever substituted for it.
 
-Run ``python bench/peers.py [--quick] [--sizes 160x128 640x480 ...]`` or
-``rasterjit bench peers`` (which calls :func:`main`).  Results: ``bench/results/peers.json``
-(raw samples, machine, versions) and ``bench/results/peers.md`` (the ratio table).
+Run from the checkout's root: ``python3 -m bench.peers [--quick] [--sizes 160x128 640x480 ...]``
+(or ``python3 bench/peers.py ...``); either measures the checkout's rasterjit.  Results:
+``bench/results/peers.json`` (raw samples, machine, versions), ``bench/results/peers.md``
+(the tables, the profile of the passes) and ``bench/results/growth.png`` (frame time
+against pixels and against cubes).
 """
 from __future__ import annotations
 
@@ -39,18 +41,15 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 RESULTS = HERE / "results"
 
-if str(HERE) not in sys.path:
-    sys.path.insert(0, str(HERE))
-try:
-    import rasterjit  # noqa: F401
-except ImportError:  # running from a checkout without `pip install -e .`
+if __package__ in (None, ""):   # run as a file (python3 bench/peers.py): the checkout first
     sys.path.insert(0, str(ROOT))
-    import rasterjit  # noqa: F401
 
 import numpy as np
 
-import llvmpipe
-from host import CpuMeter, cpu_model, wait_quiet
+import rasterjit
+from bench import llvmpipe
+from bench.flat_fill import fill_flat
+from bench.host import CpuMeter, cpu_model, wait_quiet
 
 __all__ = ["Contender", "Case", "measure", "triangle", "segments", "fill_case", "lines_case",
            "base_scale", "scene_at", "grid_scene", "scene_case", "parallel_case", "stage_profile",
@@ -58,23 +57,34 @@ __all__ = ["Contender", "Case", "measure", "triangle", "segments", "fill_case", 
 
 FULL_SIZES = ((160, 128), (320, 240), (640, 480), (1280, 720), (1920, 1080), (3840, 2160))
 QUICK_SIZES = ((160, 128), (640, 480))
-FULL_CUBES = (1, 10, 100, 1000)
+FULL_CUBES = (1, 10, 100, 1000, 10_000)
 QUICK_CUBES = (1, 10)
 N_SEGMENTS = 10_000
 SEED = 5
 
-#: Targets of issue 5: case key -> (peer the target is against, comparison, bound).
+#: Targets (issues 5, 12 and 13): case key -> (peer the target is against, comparison, bound).
 TARGETS: dict[str, tuple[str, str, float]] = {
     "fill_1080p": ("cv2.fillPoly", "<=", 1.0),
     "lines8_1080p": ("cv2.polylines LINE_8", "<=", 1.0),
     "linesaa_1080p": ("cv2.polylines LINE_AA", "<=", 0.5),
     "scene_1920x1080": ("llvmpipe", "<=", 0.5),
+    "scene_1920x1080_rays": ("llvmpipe", "<=", 0.7),
     "scene_160x128": ("llvmpipe", "<=", 0.5),
+    "cubes_10": ("llvmpipe", "<=", 0.5),
+    "cubes_1000": ("llvmpipe", "<=", 0.5),
 }
 SPEEDUP_TARGET = 1.7
+#: Ours' 1920x1080 exact frame against the fill of its RGB bytes (issue 13).
+FLOOR_TARGET = 5.0
 #: Share of the CPUs used by other processes above which a case counts as disturbed.
 BUSY = 0.05
-STARTUP_TARGETS = {"warm": 1.5, "cold": 15.0}
+STARTUP_TARGETS = {"warm": 1.0, "cold": 15.0}
+#: The timed llvmpipe peer (RGBA8 target) and the labelled extra one (float32 target).
+LLVMPIPE = "llvmpipe"
+LLVMPIPE_FLOAT = "llvmpipe float32 RGBA (16 B/pixel read-back)"
+#: The second contender of the cube cases: ours with a shadow ray a pixel.
+OURS_RAYS = "ours, shadows=exact"
+EXACT = {"shading": "exact"}
 
 
 # ---------------------------------------------------------------------------
@@ -225,18 +235,15 @@ COLOR = (200, 120, 40)
 
 
 def fill_case(width: int = 1920, height: int = 1080) -> Case:
-    """One large flat triangle: ours ``fill_flat`` vs cv2.fillPoly, PIL, scikit-image."""
+    """One large flat triangle: ``bench.flat_fill.fill_flat`` (the product's fill rule) vs
+    cv2.fillPoly, PIL, scikit-image."""
     tri = triangle(width, height)
     out: list[Contender] = []
-    fill_flat = _kernel("fill_flat")
-    if fill_flat is not None:
-        rgb = np.zeros((height, width, 3), np.uint8)
-        vx, vy = np.ascontiguousarray(tri[:, 0]), np.ascontiguousarray(tri[:, 1])
-        start = np.array([0, 3], np.int64)
-        colors = np.array([COLOR], np.uint8)
-        out.append(Contender("ours", lambda: fill_flat(rgb, vx, vy, start, colors)))
-    else:
-        out.append(Contender("ours", None, "rasterjit.kernels.fill_flat not available"))
+    rgb = np.zeros((height, width, 3), np.uint8)
+    vx, vy = np.ascontiguousarray(tri[:, 0]), np.ascontiguousarray(tri[:, 1])
+    start = np.array([0, 3], np.int64)
+    colors = np.array([COLOR], np.uint8)
+    out.append(Contender("ours", lambda: fill_flat(rgb, vx, vy, start, colors)))
     cv2 = _optional("cv2")
     if cv2 is not None:
         img = np.zeros((height, width, 3), np.uint8)
@@ -351,12 +358,17 @@ def grid_scene(n: int, base: Any | None = None, rj: Any | None = None) -> Any:
     return dataclasses.replace(base, cubes=tuple(cubes), axes=None, rays=None)
 
 
-def _llvmpipe_contender(scene: Any, lp_threads: int) -> Contender:
+def _llvmpipe_contender(scene: Any, lp_threads: int, target: str = "rgba8",
+                        intensity_range: tuple[float, float] | None = None) -> Contender:
+    """llvmpipe drawing ``scene``: the RGBA8 target as a user reads an 8-bit picture (our
+    frame's intensity range mapped to levels), or the float target (labelled extra row)."""
+    name = LLVMPIPE if target == "rgba8" else LLVMPIPE_FLOAT
     try:
-        r = llvmpipe.LlvmpipeRenderer(scene, scale=scene.screen.scale, threads=lp_threads)
+        r = llvmpipe.LlvmpipeRenderer(scene, scale=scene.screen.scale, threads=lp_threads,
+                                      target=target, intensity_range=intensity_range)
     except llvmpipe.LlvmpipeUnavailable as e:
-        return Contender("llvmpipe", None, str(e))
-    return Contender("llvmpipe", r.frame, close=r.release)
+        return Contender(name, None, str(e))
+    return Contender(name, r.frame, close=r.release)
 
 
 def _set_threads(k: int) -> None:
@@ -365,54 +377,99 @@ def _set_threads(k: int) -> None:
         numba.set_num_threads(k)
 
 
-def scene_case(scene: Any, key: str, title: str, threads: int, lp_threads: int) -> Case:
-    """A whole frame: ``rasterjit.render(scene, shading="exact")`` vs llvmpipe's frame."""
-    render = _render()
-    if render is not None:
-        def ours() -> Any:
-            _set_threads(threads)
-            return render(scene, shading="exact")
-        c_ours = Contender("ours", ours)
-    else:
-        c_ours = Contender("ours", None, "rasterjit.render not available")
-    return Case(key, title, [c_ours, _llvmpipe_contender(scene, lp_threads)],
-                note="ours: whole render() with shadows (host work included); "
-                     "llvmpipe: clear+draw+finish+read-back, geometry uploaded once, no shadows",
+def _ours(scene: Any, threads: int, options: dict[str, Any], name: str = "ours") -> Contender:
+    """``rasterjit.render(scene, **options)`` on ``threads`` numba threads."""
+    render = rasterjit.render
+
+    def fn() -> Any:
+        _set_threads(threads)
+        return render(scene, **options)
+    return Contender(name, fn)
+
+
+def _describe(options: dict[str, Any]) -> str:
+    return ", ".join(f"{k}={v}" for k, v in options.items()) or "default options"
+
+
+def scene_case(scene: Any, key: str, title: str, threads: int, lp_threads: int,
+               options: dict[str, Any] | None = None, float_peer: bool = False,
+               rays: bool = False) -> Case:
+    """A whole frame: ``rasterjit.render(scene, **options)`` (default exact shading) vs
+    llvmpipe's RGBA8 frame; ``float_peer`` adds llvmpipe's float frame, ``rays`` ours with
+    ``shadows="exact"`` (after llvmpipe, which stays the second contender)."""
+    options = dict(EXACT if options is None else options)
+    _set_threads(threads)
+    first = rasterjit.render(scene, **options)   # compiles; its range sets llvmpipe's levels
+    contenders = [_ours(scene, threads, options),
+                  _llvmpipe_contender(scene, lp_threads, "rgba8", first.intensity_range)]
+    if float_peer:
+        contenders.append(_llvmpipe_contender(scene, lp_threads, "float"))
+    if rays:
+        contenders.append(_ours(scene, threads, {**options, "shadows": "exact"}, OURS_RAYS))
+    return Case(key, title, contenders,
+                note=f"ours: whole render({_describe(options)}) with shadows (host work included); "
+                     "llvmpipe: clear+draw+finish+read_into a preallocated array, RGBA8 target "
+                     "(float32 for the extra row), geometry uploaded once, back faces culled, no shadows",
                 meta={"width": scene.screen.width, "height": scene.screen.height,
-                      "scale": scene.screen.scale, "cubes": len(scene.cubes),
+                      "scale": scene.screen.scale, "cubes": len(scene.cubes), "options": options,
                       "numba_threads": threads, "LP_NUM_THREADS": os.environ.get("LP_NUM_THREADS")})
 
 
 def parallel_case(scene: Any, threads: int) -> Case:
     """Ours with 1 numba thread against ours with ``threads`` (alternately)."""
-    render = _render()
-    out = []
-    for k in (threads, 1):
-        if render is None:
-            out.append(Contender(f"ours {k} thread(s)", None, "rasterjit.render not available"))
-            continue
-
-        def fn(k: int = k) -> Any:
-            _set_threads(k)
-            return render(scene, shading="exact")
-        out.append(Contender(f"ours {k} thread(s)", fn))
+    out = [_ours(scene, k, EXACT, f"ours {k} thread(s)") for k in (threads, 1)]
     w, h = scene.screen.width, scene.screen.height
     return Case(f"parallel_{w}x{h}", f"parallel speed-up, {w}x{h} exact", out)
 
 
-def stage_profile(scene: Any, threads: int, n: int = 30, warm: int = 5) -> dict[str, float]:
-    """Median seconds per call of each ``rasterjit.kernels`` function and of
-    ``rasterjit.geometry.build`` inside ``render(scene, "exact")``; ``"rest"`` is the other
-    host-side work (allocation, numpy passes, Python).  Empty when render is unavailable."""
-    render = _render()
+FILL_NAME = "fill of the frame's RGB bytes (ndarray.fill, 1 core)"
+
+
+def floor_case(scene: Any, threads: int) -> Case:
+    """The memory floor beside ours' frame: ``ndarray.fill`` (a memset on one core) of a
+    preallocated (H, W, 3) uint8 array, the bytes of the frame's picture, in the same run."""
+    w, h = scene.screen.width, scene.screen.height
+    rgb = np.empty((h, w, 3), np.uint8)
+    rgb.fill(1)   # the pages exist before timing
+
+    def fill() -> None:
+        rgb.fill(7)
+    return Case(f"floor_{w}x{h}", f"seed scene {w}x{h}, exact, against the fill of its RGB bytes",
+                [_ours(scene, threads, EXACT), Contender(FILL_NAME, fill)],
+                meta={"width": w, "height": h, "bytes": rgb.nbytes, "numba_threads": threads})
+
+
+def _array_bytes(args: Iterable[Any]) -> int:
+    """Bytes of the numpy arrays among ``args`` (in tuples too), each array counted once."""
+    seen: dict[int, int] = {}
+    stack = list(args)
+    while stack:
+        a = stack.pop()
+        if isinstance(a, np.ndarray):
+            seen[id(a)] = a.nbytes
+        elif isinstance(a, (tuple, list)):
+            stack.extend(a)
+    return sum(seen.values())
+
+
+def stage_profile(scene: Any, threads: int, n: int = 30, warm: int = 5,
+                  options: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Where ours' frame goes: median seconds per frame of each ``rasterjit.kernels``
+    function (the passes) and of ``rasterjit.geometry.build`` inside ``render(scene,
+    **options)`` (default exact shading); ``"rest"`` is the other host-side work
+    (allocation, numpy passes, Python), ``"total"`` the whole call.  ``"bytes"``: for each
+    kernel, the bytes of the arrays it is handed in a frame (what the pass reads or writes,
+    each array at most once) and ``"pixels"`` the frame's, so bytes a pixel and GB/s follow."""
+    options = dict(EXACT if options is None else options)
     kernels = _optional("rasterjit.kernels")
     geometry = _optional("rasterjit.geometry")
-    if render is None or kernels is None:
+    if kernels is None:
         return {}
     acc: dict[str, list[float]] = {}
+    nbytes: dict[str, int] = {}
     patched: list[tuple[Any, str, Any]] = []
 
-    def wrap(mod: Any, name: str) -> None:
+    def wrap(mod: Any, name: str, count_bytes: bool) -> None:
         f = getattr(mod, name)
         if not callable(f) or isinstance(f, type):
             return
@@ -424,6 +481,8 @@ def stage_profile(scene: Any, threads: int, n: int = 30, warm: int = 5) -> dict[
                     return g(*a, **k)
                 finally:
                     acc.setdefault(name, []).append(time.perf_counter() - t0)
+                    if count_bytes:
+                        nbytes[name] = nbytes.get(name, 0) + _array_bytes((a, tuple(k.values())))
             return timed
         timed = timer(f)
         if hasattr(f, "serial"):   # the kernel's one-thread build (kernels._config)
@@ -432,28 +491,36 @@ def stage_profile(scene: Any, threads: int, n: int = 30, warm: int = 5) -> dict[
         setattr(mod, name, timed)
 
     for name in getattr(kernels, "__all__", []):
-        wrap(kernels, name)
+        wrap(kernels, name, True)
     if geometry is not None and hasattr(geometry, "build"):
-        wrap(geometry, "build")
+        wrap(geometry, "build", False)
     frames: list[dict[str, float]] = []
+    frame_bytes: list[dict[str, int]] = []
     try:
         _set_threads(threads)
         for _ in range(warm):
-            render(scene, shading="exact")
+            rasterjit.render(scene, **options)
         for _ in range(n):
             acc.clear()
+            nbytes.clear()
             t0 = time.perf_counter()
-            render(scene, shading="exact")
+            rasterjit.render(scene, **options)
             total = time.perf_counter() - t0
             rec = {k: sum(v) for k, v in acc.items()}  # a kernel may run several times a frame
             rec["rest"] = total - sum(rec.values())
             rec["total"] = total
             frames.append(rec)
+            frame_bytes.append(dict(nbytes))
     finally:
         for mod, name, f in patched:
             setattr(mod, name, f)
     keys = {k for r in frames for k in r}
-    return {k: statistics.median(r.get(k, 0.0) for r in frames) for k in sorted(keys)}
+    out: dict[str, Any] = {k: statistics.median(r.get(k, 0.0) for r in frames) for k in sorted(keys)}
+    out["bytes"] = {k: int(statistics.median(b.get(k, 0) for b in frame_bytes))
+                    for k in sorted({k for b in frame_bytes for k in b})}
+    out["pixels"] = int(scene.screen.width) * int(scene.screen.height)
+    out["options"] = options
+    return out
 
 
 # ---------------------------------------------------------------------------
@@ -659,21 +726,86 @@ def _table(header: list[str], rows: list[list[str]]) -> str:
     return "\n".join(lines)
 
 
+def _n(case: Case, by: str) -> int:
+    return case.meta["width"] * case.meta["height"] if by == "pixels" else case.meta["cubes"]
+
+
+def _time(c: Contender | None) -> str:
+    if c is None:
+        return "not run"
+    return _fmt_t(c.median) if c.skip is None else f"skipped: {c.skip}"
+
+
+def _ratio(a: Contender | None, b: Contender | None) -> float | None:
+    return a.median / b.median if a is not None and b is not None and a.median and b.median else None
+
+
 def growth_rows(cases: Iterable[Case], by: str) -> list[list[str]]:
+    """Rows of a growth table: ours' time, its growth against the first point's, llvmpipe's
+    time and the ratio (with its target where the issues set one), and for cube cases ours
+    with shadow rays beside it."""
     rows = []
     base: float | None = None
     base_n: float | None = None
     for case in cases:
-        ours, peer = case.contenders[0], case.contenders[1]
-        n = case.meta["width"] * case.meta["height"] if by == "pixels" else case.meta["cubes"]
+        ours, peer, rays = case.contenders[0], case.get(LLVMPIPE), case.get(OURS_RAYS)
+        n = _n(case, by)
         if base is None and ours.median:
             base, base_n = ours.median, n
         rel = f"{ours.median / base:.1f}x / {n / base_n:.0f}x" if ours.median and base else "n/a"
-        label = f"{case.meta['width']}x{case.meta['height']}" if by == "pixels" else str(n)
-        rows.append([label, f"{n:,}", _fmt_t(ours.median) if ours.skip is None else ours.skip,
-                     f"{ours.median / n * (1e9 if by == 'pixels' else 1e6):.2f}" if ours.median else "n/a",
-                     rel, _fmt_t(peer.median) if peer.skip is None else f"skipped: {peer.skip}",
-                     _fmt_load(case)])
+        label = f"{case.meta['width']}x{case.meta['height']}" if by == "pixels" else f"{n:,}"
+        target = TARGETS.get(case.key)
+        ratio = _ratio(ours, peer)
+        row = [label, f"{n:,}", _time(ours),
+               f"{ours.median / n * (1e9 if by == 'pixels' else 1e6):.2f}" if ours.median else "n/a",
+               rel, _time(peer), _fmt_ratio(ratio),
+               f"{target[1]} {target[2]:g}x" if target else "-",
+               _met(ratio, target[1], target[2]) if target else "-"]
+        if by == "cubes":
+            row += [_time(rays), _fmt_ratio(_ratio(rays, peer))]
+        rows.append(row + [_fmt_load(case)])
+    return rows
+
+
+GROWTH_HEADER = {
+    "pixels": ["size", "pixels", "ours", "ns/pixel", "time / pixels vs first", "llvmpipe",
+               "ours/llvmpipe", "target", "met", "load"],
+    "cubes": ["cubes", "n", "ours", "us/cube", "time / cubes vs first", "llvmpipe",
+              "ours/llvmpipe", "target", "met", "ours, shadows=exact", "that/llvmpipe", "load"],
+}
+
+
+def floor_rows(cases: Iterable[Case]) -> list[list[str]]:
+    """``frame | ours | fill | fill GB/s | ours/fill | target | met | load``."""
+    rows = []
+    for case in cases:
+        ours, fill = case.contenders[0], case.get(FILL_NAME)
+        r = _ratio(ours, fill)
+        gbs = f"{case.meta['bytes'] / fill.median / 1e9:.1f} GB/s" if fill is not None and fill.median else "n/a"
+        rows.append([case.title, _time(ours), f"{case.meta['bytes'] / 1e6:.1f} MB: {_time(fill)}", gbs,
+                     _fmt_ratio(r), f"<= {FLOOR_TARGET:g}x", _met(r, "<=", FLOOR_TARGET), _fmt_load(case)])
+    return rows
+
+
+def profile_rows(profile: dict[str, dict[str, Any]]) -> list[list[str]]:
+    """One row a pass of each profiled frame: time, share of the frame, array bytes a
+    pixel and GB/s; then the host's rest and the total."""
+    rows = []
+    for frame, p in profile.items():
+        if not p:
+            continue
+        total, px = p.get("total"), p.get("pixels")
+        stages = sorted((k for k in p if k not in ("total", "rest", "load", "bytes", "pixels", "options")),
+                        key=lambda k: -p[k])
+        for k in stages + ["rest", "total"]:
+            t = p.get(k)
+            b = (p.get("bytes") or {}).get(k)
+            what = {"build": "host geometry (geometry.build)", "rest": "rest (host numpy/Python)",
+                    "total": "**whole render()**"}.get(k, f"kernels.{k}")
+            rows.append([frame, what, _fmt_t(t), f"{t / total:.0%}" if t is not None and total else "-",
+                         f"{b / px:.1f}" if b and px else "-",
+                         f"{b / t / 1e9:.1f}" if b and t else "-",
+                         "?" if p.get("load") is None else f"{p['load']:.0%}"])
     return rows
 
 
@@ -692,11 +824,14 @@ def _load_line(cases: dict[str, list[Case]], startup: dict[str, Any]) -> str:
     return line
 
 
-def growth_exponent(cases: Sequence[Case], by: str, idx: int = 0) -> float | None:
+def _curve(cases: Sequence[Case], by: str, name: str) -> list[tuple[int, float]]:
+    return [(_n(c, by), c.get(name).median) for c in cases if c.get(name) is not None and c.get(name).median]
+
+
+def growth_exponent(cases: Sequence[Case], by: str, name: str = "ours") -> float | None:
     """Least-squares slope of log(time) against log(pixels or cubes) over the larger half of
-    the points (at least 2): 1.0 is linear growth.  ``idx`` 0 is ours, 1 the peer."""
-    pts = [((c.meta["width"] * c.meta["height"]) if by == "pixels" else c.meta["cubes"],
-            c.contenders[idx].median) for c in cases if c.contenders[idx].median]
+    the points (at least 2) of contender ``name``: 1.0 is linear growth."""
+    pts = _curve(cases, by, name)
     pts = pts[len(pts) // 2:] if len(pts) >= 4 else pts
     if len(pts) < 2:
         return None
@@ -706,17 +841,18 @@ def growth_exponent(cases: Sequence[Case], by: str, idx: int = 0) -> float | Non
 
 
 def _exponent_line(cases: Sequence[Case], by: str) -> str:
-    ours, peer = growth_exponent(cases, by, 0), growth_exponent(cases, by, 1)
     f = (lambda v: "n/a" if v is None else f"{v:.2f}")
-    return (f"Growth exponent (log-log slope over the larger half of the points; 1 = linear): "
-            f"ours {f(ours)}, llvmpipe {f(peer)}.")
+    names = ["ours", LLVMPIPE] + ([OURS_RAYS] if by == "cubes" else [])
+    return ("Growth exponent (log-log slope over the larger half of the points; 1 = linear): "
+            + ", ".join(f"{n} {f(growth_exponent(cases, by, n))}" for n in names) + ".")
 
 
 def report_markdown(res: dict[str, Any], cases: dict[str, list[Case]]) -> str:
-    """The Markdown report: machine, ratio table, speed-up, start-up, growth tables."""
+    """The Markdown report: machine, ratio table, speed-up, floor, start-up, profile, growth."""
     m = res["machine"]
     gl = m.get("gl", {})
     v = m["versions"]
+    group = (lambda g: cases.get(g, []))
     parts = [
         "# rasterjit vs peers (bench/peers.py)", "",
         f"Run {res['started']} ({'quick' if res['quick'] else 'full'} mode) on **{m['cpu']}**, "
@@ -734,10 +870,19 @@ def report_markdown(res: dict[str, Any], cases: dict[str, list[Case]]) -> str:
         _load_line(cases, res.get("startup", {})), "",
         "## Ratios", "",
         _table(["benchmark", "ours", "peer", "peer time", "ours/peer", "target", "met", "load"],
-               ratio_rows(cases["ratio"])), "",
+               ratio_rows(group("ratio"))), "",
+        f"*{LLVMPIPE}* renders into an RGBA8 target (our frame's intensity range mapped to levels, "
+        "as our post-processing does) read into a preallocated uint8 array, as a user of llvmpipe "
+        f"gets an 8-bit picture; *{LLVMPIPE_FLOAT}* is the float32 target of the correctness check, "
+        "an extra row only.", "",
         "## Parallel speed-up", "",
         _table(["frame", f"{res['threads']} threads", "1 thread", "speed-up", "target", "met", "load"],
-               speedup_rows(cases["parallel"])), "",
+               speedup_rows(group("parallel"))), "",
+        "## Against the memory floor", "",
+        _table(["frame", "ours", "fill of its RGB bytes", "fill speed", "ours/fill", "target", "met", "load"],
+               floor_rows(group("floor"))), "",
+        "The floor: `ndarray.fill` (a memset, one core) of a preallocated (H, W, 3) uint8 array, "
+        "the bytes of the frame's picture, timed alternately with ours in the same run.", "",
         "## Start-up (fresh process, 160x128 demo scene)", "",
     ]
     st = res.get("startup", {})
@@ -758,23 +903,20 @@ def report_markdown(res: dict[str, Any], cases: dict[str, list[Case]]) -> str:
         parts += ["", f"Load from other processes during the start-up runs: {st['other_cpu']:.0%}."]
     prof = res.get("profile") or {}
     if prof:
-        stages = sorted({k for p in prof.values() for k in p} - {"total", "rest", "load"})
-        parts += ["", "## Where ours' time goes (render(exact), per frame, medians of 30 frames after 5 warm-up frames)", "",
-                  _table(["frame"] + stages + ["rest (host numpy/Python)", "total", "load"],
-                         [[name] + [_fmt_t(p.get(k)) if k in p else "-" for k in stages]
-                          + [_fmt_t(p.get("rest")), _fmt_t(p.get("total")),
-                             "?" if p.get("load") is None else f"{p['load']:.0%}"]
-                          for name, p in prof.items() if p]),
-                  "", "Stages are the `rasterjit.kernels` calls and `geometry.build` (host geometry); "
-                  "*rest* is everything else inside render(): frame allocation and numpy passes."]
+        parts += ["", "## Where ours' frame goes (medians of the profiled frames after warm-up)", "",
+                  _table(["frame", "pass", "time", "share", "array bytes/pixel", "GB/s", "load"],
+                         profile_rows(prof)),
+                  "", "Passes are the `rasterjit.kernels` calls and `geometry.build` (host geometry); "
+                  "*rest* is everything else inside render(): frame allocation, numpy passes, Python. "
+                  "*Array bytes/pixel*: the bytes of the arrays a pass is handed in a frame (what it "
+                  "reads or writes, each array at most once) over the frame's pixels; *GB/s* those "
+                  "bytes over the pass's time."]
     parts += ["", "## Growth: frame time against pixel count (exact shading, seed scene)", "",
-              _table(["size", "pixels", "ours", "ns/pixel", "time / pixels vs first", "llvmpipe", "load"],
-                     growth_rows(cases["pixels"], "pixels")), "",
-              _exponent_line(cases["pixels"], "pixels"), "",
-              "## Growth: frame time against cube count (grid of cubes, 640x480)", "",
-              _table(["cubes", "n", "ours", "us/cube", "time / cubes vs first", "llvmpipe", "load"],
-                     growth_rows(cases["cubes"], "cubes")), "",
-              _exponent_line(cases["cubes"], "cubes"), ""]
+              _table(GROWTH_HEADER["pixels"], growth_rows(group("pixels"), "pixels")), "",
+              _exponent_line(group("pixels"), "pixels"), "",
+              "## Growth: frame time against cube count (grid of cubes, 640x480, exact shading)", "",
+              _table(GROWTH_HEADER["cubes"], growth_rows(group("cubes"), "cubes")), "",
+              _exponent_line(group("cubes"), "cubes"), ""]
     if res.get("plot"):
         parts += [f"Plot: `{res['plot']}`.", ""]
     parts += ["Rows: *ours* is rasterjit (Numba kernels, or the whole `render()` call including "
@@ -785,7 +927,8 @@ def report_markdown(res: dict[str, Any], cases: dict[str, list[Case]]) -> str:
 
 
 def growth_plot(cases: dict[str, list[Case]], path: Path) -> str | None:
-    """Log-log PNG of both growth curves (ours and llvmpipe); None without matplotlib."""
+    """Log-log PNG of frame time against pixel count and against cube count (ours, ours with
+    shadow rays, llvmpipe); None without matplotlib."""
     try:
         import matplotlib
         matplotlib.use("Agg")
@@ -793,24 +936,25 @@ def growth_plot(cases: dict[str, list[Case]], path: Path) -> str | None:
         from matplotlib.ticker import NullFormatter
     except ImportError:
         return None
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
-    for ax, key, xlabel in ((axes[0], "pixels", "pixels"), (axes[1], "cubes", "cubes (640x480)")):
-        for idx, label in ((0, "ours"), (1, "llvmpipe")):
-            pts = [((c.meta["width"] * c.meta["height"]) if key == "pixels" else c.meta["cubes"],
-                    c.contenders[idx].median) for c in cases[key] if c.contenders[idx].median]
-            if pts:
-                ax.loglog(*zip(*pts), "o-", label=label)
-                if idx == 0 and len(pts) > 1:
-                    x1, y1 = pts[-1]
-                    xs = [pts[0][0], x1]
-                    ax.loglog(xs, [y1 * x / x1 for x in xs], "k:", lw=1, label="linear through ours' last point")
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    for ax, by, xlabel in ((axes[0], "pixels", "pixels (seed scene, 160x128 to 3840x2160)"),
+                           (axes[1], "cubes", "cubes (grid over the ground, 640x480)")):
+        for name, style in (("ours", "o-"), (OURS_RAYS, "s--"), (LLVMPIPE, "^-")):
+            pts = _curve(cases.get(by, []), by, name)
+            if not pts:
+                continue
+            ax.loglog(*zip(*pts), style, label=name)
+            if name == "ours" and len(pts) > 1:
+                x1, y1 = pts[-1]
+                xs = [pts[0][0], x1]
+                ax.loglog(xs, [y1 * x / x1 for x in xs], "k:", lw=1, label="linear through ours' last point")
         ax.xaxis.set_minor_formatter(NullFormatter())
         ax.yaxis.set_minor_formatter(NullFormatter())
         ax.set_xlabel(xlabel)
-        ax.set_ylabel("frame time (s)")
+        ax.set_ylabel("frame time (s, median)")
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend()
-    fig.suptitle("rasterjit frame time growth (median)")
+        ax.legend(fontsize="small")
+    fig.suptitle("rasterjit frame time against pixels and cubes, beside Mesa llvmpipe (RGBA8)")
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=100)
@@ -862,7 +1006,7 @@ def cases_from_json(res: dict[str, Any]) -> dict[str, list[Case]]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="rasterjit bench peers", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(prog="python3 -m bench.peers", description=__doc__.split("\n\n")[0])
     p.add_argument("--quick", action="store_true", help="CI smoke run (< 1 min): few repeats, small sizes")
     p.add_argument("--sizes", nargs="+", metavar="WxH", help="sizes of the pixel-growth curve")
     p.add_argument("--cubes", nargs="+", type=int, metavar="N", help="cube counts of the cube-growth curve")
@@ -871,9 +1015,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--lp-threads", type=int, default=2,
                    help="LP_NUM_THREADS for llvmpipe unless already set in the environment (default 2)")
     p.add_argument("--no-startup", action="store_true", help="skip the start-up processes")
+    p.add_argument("--rays-max-cubes", type=int, default=1000, metavar="N",
+                   help="time ours with shadows=exact beside the cube cases up to N cubes "
+                        "(default 1000: a ray a pixel against every box is slow beyond)")
     p.add_argument("--profile", action=argparse.BooleanOptionalAction, default=None,
-                   help="time ours' stages (kernels, geometry, rest) at 160x128 and 1920x1080 "
-                        "(default: on, off with --quick)")
+                   help="time ours' passes (kernels, geometry, rest; bytes a pixel) at 160x128 and "
+                        "1920x1080, and at 1920x1080 with shadow rays (default: on, off with --quick)")
     p.add_argument("--wait-quiet", type=float, default=0.0, metavar="SECONDS",
                    help="before each case wait (in all at most SECONDS) until other processes use "
                         "< 10%% of the CPUs")
@@ -912,24 +1059,30 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     base = rasterjit.demo_scene()
     s160, scale_source = base_scale(base)
+    hd = scene_at(base, 1920, 1080, s160)
     builders: list[tuple[str, str, Callable[[], Case]]] = [
         ("ratio", "fill", lambda: fill_case()),
         ("ratio", "LINE_8", lambda: lines_case(False)),
         ("ratio", "LINE_AA", lambda: lines_case(True)),
-        ("ratio", "scene 1080p", lambda: scene_case(scene_at(base, 1920, 1080, s160), "scene_1920x1080",
-                                                    "seed scene 1920x1080, exact", args.threads, lp)),
-        ("ratio", "scene 160x128", lambda: scene_case(scene_at(base, 160, 128, s160), "scene_160x128",
-                                                      "seed scene 160x128 (LCD), hot", args.threads, lp)),
-        ("parallel", "threads", lambda: parallel_case(scene_at(base, 1920, 1080, s160), args.threads)),
+        ("ratio", "scene 1080p", lambda: scene_case(hd, "scene_1920x1080", "seed scene 1920x1080, exact",
+                                                    args.threads, lp, float_peer=True)),
+        ("ratio", "scene 1080p rays", lambda: scene_case(
+            hd, "scene_1920x1080_rays", "seed scene 1920x1080, exact, shadow rays (shadows=exact)",
+            args.threads, lp, options={"shading": "exact", "shadows": "exact"})),
+        ("ratio", "scene 160x128", lambda: scene_case(
+            scene_at(base, 160, 128, s160), "scene_160x128", "seed scene 160x128 (LCD), default options, hot",
+            args.threads, lp, options={})),
+        ("parallel", "threads", lambda: parallel_case(hd, args.threads)),
+        ("floor", "floor", lambda: floor_case(hd, args.threads)),
     ]
     for w, h in sizes:
         builders.append(("pixels", f"{w}x{h}", lambda w=w, h=h: scene_case(
             scene_at(base, w, h, s160), f"pixels_{w}x{h}", f"seed scene {w}x{h}", args.threads, lp)))
     for n in cube_counts:
         builders.append(("cubes", f"{n} cubes", lambda n=n: scene_case(
-            scene_at(grid_scene(n, base), 640, 480, s160), f"cubes_{n}", f"{n} cubes 640x480",
-            args.threads, lp)))
-    cases: dict[str, list[Case]] = {"ratio": [], "parallel": [], "pixels": [], "cubes": []}
+            scene_at(grid_scene(n, base), 640, 480, s160), f"cubes_{n}", f"{n:,} cubes 640x480",
+            args.threads, lp, rays=n <= args.rays_max_cubes)))
+    cases: dict[str, list[Case]] = {"ratio": [], "parallel": [], "floor": [], "pixels": [], "cubes": []}
     started = time.strftime("%Y-%m-%d %H:%M:%S %Z")
     t_start = time.perf_counter()
     progress = _Progress(len(builders) + (0 if args.no_startup else 1) + int(args.profile))
@@ -954,18 +1107,20 @@ def main(argv: Sequence[str] | None = None) -> int:
                 break
         best.meta["attempts"] = case.meta["attempts"]
         cases[group].append(best)
-    profile: dict[str, dict[str, float]] = {}
+    profile: dict[str, dict[str, Any]] = {}
     if args.profile:
         progress.step("profile")
-        for w, h in ((160, 128), (1920, 1080)):
-            for k in sorted({1, args.threads}):
-                if args.wait_quiet > 0:
-                    wait_quiet(quiet)
-                meter = CpuMeter().start()
-                p = stage_profile(scene_at(base, w, h, s160), k)
-                if p:
-                    p["load"] = meter.stop()
-                profile[f"{w}x{h} {k} thread(s)"] = p
+        runs = [((w, h), k, EXACT) for w, h in ((160, 128), (1920, 1080)) for k in sorted({1, args.threads})]
+        runs.append(((1920, 1080), args.threads, {"shading": "exact", "shadows": "exact"}))
+        for (w, h), k, options in runs:
+            if args.wait_quiet > 0:
+                wait_quiet(quiet)
+            meter = CpuMeter().start()
+            p = stage_profile(scene_at(base, w, h, s160), k, n=5 if quick else 30, warm=2 if quick else 5,
+                              options=options)
+            if p:
+                p["load"] = meter.stop()
+            profile[f"{w}x{h} {k} thread(s){', shadows=exact' if 'shadows' in options else ''}"] = p
         _set_threads(args.threads)
     startup: dict[str, Any] = {"skip": "--no-startup"}
     if not args.no_startup:
@@ -983,8 +1138,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         "wall_s": time.perf_counter() - t_start, "machine": machine_info(),
         "scale_160x128": s160, "scale_source": scale_source, "startup": startup, "profile": profile,
         "cases": {g: [c.to_json() for c in cs] for g, cs in cases.items()},
-        "growth_exponent": {by: {"ours": growth_exponent(cases[by], by, 0),
-                                 "llvmpipe": growth_exponent(cases[by], by, 1)}
+        "growth_exponent": {by: {name: growth_exponent(cases[by], by, name)
+                                 for name in ("ours", LLVMPIPE, OURS_RAYS)}
                             for by in ("pixels", "cubes")},
     }
     if out_dir is not None:

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import re
 
-import ab
+from bench import ab
 
 
 def test_a_revision_git_does_not_know_is_an_error_naming_it(capsys):

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-import host
+from bench import host
 
 
 def _spin(seconds: float) -> None:
@@ -18,13 +18,23 @@ def _spin(seconds: float) -> None:
 LINUX = pytest.mark.skipif(not Path("/proc/stat").exists(), reason="no /proc/stat on this system")
 
 
-@LINUX
-def test_our_own_work_does_not_count_as_other_processes():
+def test_our_own_ticks_are_subtracted_from_the_busy_ones(monkeypatch):
+    snaps = iter([(1000, 400, 50.0), (1200, 550, 150.0)])   # (all, busy, ours) ticks
+    monkeypatch.setattr(host, "_snapshot", lambda: next(snaps))
     meter = host.CpuMeter().start()
-    _spin(0.3)   # this process keeps one CPU busy
+    assert meter.stop() == (150 - 100) / 200   # 150 busy ticks, 100 of them ours
+
+
+@LINUX
+def test_a_spinning_process_is_not_counted_among_the_others():
+    a = host._snapshot()
+    meter = host.CpuMeter().start()
+    _spin(0.3)   # this process keeps a CPU busy (as far as the others let it)
     share = meter.stop()
-    assert share is not None and 0.0 <= share <= 1.0
-    assert share < 0.5   # ours is subtracted: only what other processes did remains
+    b = host._snapshot()
+    ours = (b[2] - a[2]) / (b[0] - a[0])   # our share of all the CPU ticks
+    assert ours > 0 and share is not None and 0.0 <= share <= 1.0
+    assert share + ours <= 1.05   # others and ours together fill at most every CPU (tick rounding)
 
 
 @LINUX

@@ -30,8 +30,8 @@ A lines-only scene (the seed camera, the axes only: no cubes, ground or light) i
 the baseline, fastest and reference configurations to show that render() does only the work
 a scene needs.
 
-Run ``python bench/tradeoff.py [--quick] [--sizes 160x128 ...] [--repeats N] [--out DIR]``
-or ``rasterjit bench tradeoff [args]``.  Writes ``tradeoff.json`` (raw numbers, machine),
+Run from the checkout's root: ``python3 -m bench.tradeoff [--quick] [--sizes 160x128 ...]
+[--repeats N] [--out DIR]`` (or ``python3 bench/tradeoff.py ...``).  Writes ``tradeoff.json`` (raw numbers, machine),
 ``tradeoff.md`` (the tables) and ``tradeoff.png`` (Pareto plot; needs matplotlib) to
 ``--out`` (default ``bench/results``; a ``--quick`` run writes only with ``--out``).
 """
@@ -57,17 +57,14 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 RESULTS = HERE / "results"
 
-try:
-    import rasterjit  # noqa: F401
-except ImportError:  # a checkout without `pip install -e .`
+if __package__ in (None, ""):   # run as a file (python3 bench/tradeoff.py): the checkout first
     sys.path.insert(0, str(ROOT))
-    import rasterjit  # noqa: F401
-sys.path.append(str(HERE))   # bench/host.py, also under runpy.run_path (it leaves sys.path be)
 
 import numba
 import numpy as np
 
-from host import CpuMeter, cpu_model, wait_quiet  # noqa: E402  (bench/host.py)
+import rasterjit  # noqa: F401
+from bench.host import CpuMeter, cpu_model, wait_quiet
 from rasterjit.render import LINES, PRECISIONS, REFERENCE, SAMPLES, SHADINGS, SHADOWS, render
 from rasterjit.scene import (Axes, Camera, Cube, Ground, Light, Scene, SceneError, Screen,
                              demo_scene, parse_size)
@@ -732,7 +729,7 @@ def _json_default(x):
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
-        prog="rasterjit bench tradeoff",
+        prog="python3 -m bench.tradeoff",
         description="Speed against accuracy of every rendering choice of rasterjit.render(): "
                     "ms per frame, compile time, and the error against the reference "
                     "configuration, for a fixed set of scenes.",

@@ -8,7 +8,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from pathlib import Path
 
 from . import __version__
 from .scene import Scene, SceneError, demo_scene, load_scene, parse_size
@@ -124,13 +123,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--size", metavar="WxH", help="screen size in pixels")
     p.set_defaults(func=cmd_info)
 
-    p = sub.add_parser("bench", help="run a benchmark from bench/ (tradeoff, peers, ab)",
-                       description="Run a benchmark of the source checkout's bench/ folder; "
-                                   "arguments after the name go to the benchmark "
-                                   "(rasterjit bench tradeoff --help).")
-    p.add_argument("name", choices=BENCHES, help="tradeoff: speed against accuracy of every "
-                   "rendering choice; peers: against OpenCV, Pillow and Mesa llvmpipe; ab: two "
-                   "versions of rasterjit alternating in one process")
+    p = sub.add_parser("bench", help="how to run the benchmarks (they are in a source checkout's "
+                       "bench/, not in the installed package)",
+                       description="The benchmarks are not installed with rasterjit: they run from "
+                                   "the root of a source checkout, python3 -m bench.<name> "
+                                   "(bench/README.md).  This command only says so.")
+    p.add_argument("name", nargs="?", choices=BENCHES, help="tradeoff: speed against accuracy of "
+                   "every rendering choice; peers: against OpenCV, Pillow and Mesa llvmpipe; ab: "
+                   "two versions of rasterjit alternating in one process")
     p.add_argument("args", nargs=argparse.REMAINDER, help="arguments for the benchmark")
     p.set_defaults(func=cmd_bench)
 
@@ -142,19 +142,11 @@ BENCHES = ("tradeoff", "peers", "ab")
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    """Run bench/<name>.py's main() from the source checkout."""
-    import importlib.util
-
-    path = Path(__file__).resolve().parent.parent / "bench" / f"{args.name}.py"
-    if not path.exists():
-        raise CliError(f"rasterjit bench needs the source checkout's bench/ folder ({path} not found)",
-                       EXIT_USAGE)
-    spec = importlib.util.spec_from_file_location(f"rasterjit_bench_{args.name}", path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses look their module up while it executes
-    sys.path.insert(0, str(path.parent))
-    spec.loader.exec_module(module)
-    return int(module.main(args.args) or 0)
+    """The benchmarks run from a source checkout, not from the installed package: say how."""
+    names = [args.name] if args.name else list(BENCHES)
+    runs = "; ".join(f"python3 -m bench.{n}" + "".join(f" {a}" for a in args.args) for n in names)
+    raise CliError("the benchmarks are not part of the installed package; from the root of a "
+                   f"source checkout run: {runs} (see bench/README.md)", EXIT_USAGE)
 
 
 def _register_optional(sub) -> None:

@@ -1,12 +1,16 @@
 """The benchmark peers draw the same thing as we do (correctness only, no timing).
 
 - Mesa llvmpipe (bench/llvmpipe.py, moderngl + headless EGL) renders the scene with the
-  camera built independently from CONVENTIONS.md: its ids mask agrees with ours on >= 98 %
-  of the pixels, and where both are lit (away from silhouette edges) the diffuse intensity
-  agrees within a few percent.  Cameras off the x_e = y_e diagonal catch handedness errors.
-- cv2.fillPoly, Pillow and scikit-image fill the benchmark triangle like our ``fill_flat``,
-  up to the pixels on the edges (fill rules differ there); cv2.polylines LINE_8 draws the
-  benchmark's segments on the same pixels as our ``draw_lines``.
+  camera built independently from CONVENTIONS.md.  Its float target (the exact numbers):
+  the ids mask agrees with ours on >= 98 % of the pixels, and where both are lit (away from
+  silhouette edges) the diffuse intensity agrees within a few percent.  Its RGBA8 target
+  (the timed peer, given our frame's intensity range) draws our picture: the same levels
+  wherever the same object is seen outside the shadows (llvmpipe draws none).  Cameras off
+  the x_e = y_e diagonal catch handedness errors.
+- cv2.fillPoly, Pillow and scikit-image fill the benchmark triangle like the benchmark's
+  ``fill_flat`` (bench/flat_fill.py, the product's fill rule), up to the pixels on the edges
+  (fill rules differ there); cv2.polylines LINE_8 draws the benchmark's segments on the same
+  pixels as our ``draw_lines``.
 
 Each part is skipped with the reason when its peer package is not installed.
 """
@@ -14,25 +18,13 @@ from __future__ import annotations
 
 import dataclasses
 import importlib.util
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 import rasterjit
-
-BENCH = Path(__file__).resolve().parents[1] / "bench"
-
-
-def _load(name: str):
-    if name in sys.modules:
-        return sys.modules[name]
-    spec = importlib.util.spec_from_file_location(name, BENCH / f"{name}.py")
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[name] = mod
-    spec.loader.exec_module(mod)
-    return mod
+from bench import peers
+from bench.flat_fill import fill_flat
 
 
 @pytest.fixture(scope="module")
@@ -40,7 +32,7 @@ def gl():
     """bench/llvmpipe.py, or a skip naming what is missing."""
     if importlib.util.find_spec("moderngl") is None:
         pytest.skip("moderngl not installed (bash bench/install_peers.sh): llvmpipe peer not checked")
-    lp = _load("llvmpipe")
+    from bench import llvmpipe as lp
     try:
         lp.create_context(threads=2)
     except lp.LlvmpipeUnavailable as e:
@@ -76,7 +68,7 @@ SCENES = _scenes()
 def test_llvmpipe_agrees_with_ours(gl, name: str) -> None:
     scene = _explicit(SCENES[name], 320, 256)
     ours = rasterjit.render(scene, shading="exact")
-    r = gl.LlvmpipeRenderer(scene, scale=scene.screen.scale)
+    r = gl.LlvmpipeRenderer(scene, scale=scene.screen.scale, target="float")
     try:
         theirs = r.render()
     finally:
@@ -102,6 +94,53 @@ def test_llvmpipe_agrees_with_ours(gl, name: str) -> None:
     assert np.median(rel) < 0.005, f"{name}: median relative error {np.median(rel):.3%}"
 
 
+@pytest.mark.parametrize("name", list(SCENES))
+def test_llvmpipe_rgba8_draws_our_picture(gl, name: str) -> None:
+    """The timed peer: an RGBA8 target read into a preallocated array, mapping our frame's
+    intensity range to levels as our post-processing does."""
+    scene = _explicit(SCENES[name], 320, 256)
+    ours = rasterjit.render(scene, shading="exact")
+    r = gl.LlvmpipeRenderer(scene, scale=scene.screen.scale, target="rgba8",
+                            intensity_range=ours.intensity_range)
+    try:
+        pic = r.picture()
+        raw = r.frame()
+        assert raw.dtype == np.uint8 and raw.shape == (256, 320, 4)
+        assert r.frame() is raw   # read into the same preallocated array every frame
+    finally:
+        r.release()
+    ids = np.asarray(ours.ids)
+    same = ids == pic.ids
+    assert same.mean() >= 0.98, f"{name}: ids agree on only {same.mean():.2%} of pixels"
+    seen = same & (ids >= 0) & ~np.asarray(ours.shadow)
+    assert seen.sum() > 0.2 * seen.size, f"{name}: too few pixels to compare ({seen.sum()})"
+    d = np.abs(ours.rgb[seen].astype(int) - pic.rgb[seen].astype(int))
+    assert np.quantile(d, 0.999) <= 1, f"{name}: levels differ by up to {d.max()}"
+    assert (pic.rgb[pic.ids < 0] == 0).all(), f"{name}: background not cleared"
+
+
+def test_llvmpipe_rgba8_range_defaults_to_its_float_frame(gl) -> None:
+    scene = _explicit(SCENES["seed"], 160, 128)
+    r = gl.LlvmpipeRenderer(scene, scale=scene.screen.scale)
+    f = gl.LlvmpipeRenderer(scene, scale=scene.screen.scale, target="float")
+    try:
+        assert r.target == "rgba8"
+        pic, flt = r.picture(), f.render()
+    finally:
+        r.release()
+        f.release()
+    lit = flt.intensity[flt.ids >= 0]
+    assert r.intensity_range == (float(lit.min()), float(lit.max()))
+    assert (pic.ids == flt.ids).all()
+    assert pic.rgb[flt.ids >= 0].max() == 255   # I_max maps to 255
+
+
+def test_llvmpipe_rejects_an_unknown_target(gl) -> None:
+    scene = _explicit(SCENES["seed"], 64, 48)
+    with pytest.raises(ValueError, match="target"):
+        gl.LlvmpipeRenderer(scene, scale=scene.screen.scale, target="rgb565")
+
+
 # ---------------------------------------------------------------------------
 # flat fill against cv2.fillPoly, Pillow, scikit-image
 
@@ -110,8 +149,6 @@ W, H = 1920, 1080
 
 
 def _ours_fill(tri: np.ndarray) -> np.ndarray:
-    from rasterjit.kernels import fill_flat
-
     rgb = np.zeros((H, W, 3), np.uint8)
     fill_flat(rgb, np.ascontiguousarray(tri[:, 0]), np.ascontiguousarray(tri[:, 1]),
               np.array([0, 3], np.int64), np.array([[255, 255, 255]], np.uint8))
@@ -156,7 +193,7 @@ def _peer_masks(tri: np.ndarray) -> dict[str, np.ndarray | str]:
 
 @pytest.mark.parametrize("peer", ["cv2.fillPoly", "PIL ImageDraw.polygon", "skimage.draw.polygon"])
 def test_flat_fill_agrees_with_peers(peer: str) -> None:
-    tri = _load("peers").triangle(W, H)
+    tri = peers.triangle(W, H)
     mask = _peer_masks(tri)[peer]
     if isinstance(mask, str):
         pytest.skip(mask)
@@ -173,7 +210,7 @@ def test_lines_agree_with_cv2_line8() -> None:
     cv2 = pytest.importorskip("cv2", reason="opencv-python-headless not installed (bash bench/install_peers.sh)")
     from rasterjit.kernels import draw_lines
 
-    seg = _load("peers").segments(W, H, 1000)
+    seg = peers.segments(W, H, 1000)
     c = seg + 0.5  # our pixel centres are at +0.5, OpenCV's at integers
     ours = np.zeros((H, W, 3), np.uint8)
     draw_lines(ours, c[:, 0, 0].copy(), c[:, 0, 1].copy(), c[:, 1, 0].copy(), c[:, 1, 1].copy(),

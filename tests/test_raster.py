@@ -7,7 +7,7 @@ import pytest
 
 import rasterjit as rj
 from rasterjit import geometry
-from rasterjit.kernels import fill_flat
+from bench.flat_fill import fill_flat
 
 from helpers import with_scale
 

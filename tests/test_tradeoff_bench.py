@@ -164,8 +164,8 @@ def test_without_matplotlib_the_tables_are_still_written(tmp_path):
     assert not (tmp_path / "tradeoff.png").exists()
 
 
-def test_cli_runs_the_benchmark_help():
-    p = subprocess.run([sys.executable, "-m", "rasterjit", "bench", "tradeoff", "--help"], cwd=ROOT,
+def test_the_benchmark_runs_as_a_module_of_the_checkout():
+    p = subprocess.run([sys.executable, "-m", "bench.tradeoff", "--help"], cwd=ROOT,
                        capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, p.stderr
     for flag in ("--quick", "--sizes", "--repeats", "--out"):

@@ -6,7 +6,7 @@ builds (see _config for the checked build)."""
 from .lines import draw_lines, draw_lines_wu
 from .post import finish, ids_of, resolve, to_levels
 from .raster import (BILINEAR, EXACT, FLAT, IDS, NO_SHADOWS, PERSPECTIVE, SHADOW_POLYGONS,
-                     SHADOW_RAYS, fill_flat, rasterize)
+                     SHADOW_RAYS, rasterize)
 
-__all__ = ["draw_lines", "draw_lines_wu", "fill_flat", "finish", "ids_of", "rasterize", "resolve",
+__all__ = ["draw_lines", "draw_lines_wu", "finish", "ids_of", "rasterize", "resolve",
            "to_levels"]
