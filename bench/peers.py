@@ -871,16 +871,19 @@ def report_markdown(res: dict[str, Any], cases: dict[str, list[Case]]) -> str:
         "## Ratios", "",
         _table(["benchmark", "ours", "peer", "peer time", "ours/peer", "target", "met", "load"],
                ratio_rows(group("ratio"))), "",
-        f"*{LLVMPIPE}* renders into an RGBA8 target (our frame's intensity range mapped to levels, "
-        "as our post-processing does) read into a preallocated uint8 array, as a user of llvmpipe "
-        f"gets an 8-bit picture; *{LLVMPIPE_FLOAT}* is the float32 target of the correctness check, "
-        "an extra row only.", "",
+        (f"*{LLVMPIPE}* renders into an RGBA8 target (our frame's intensity range mapped to levels, "
+         "as our post-processing does) read into a preallocated uint8 array, as a user of llvmpipe "
+         f"gets an 8-bit picture; *{LLVMPIPE_FLOAT}* is the float32 target of the correctness check, "
+         "an extra row only." if res.get("llvmpipe_target") == "rgba8" else
+         f"In this run (before the RGBA8 peer) *{LLVMPIPE}* rendered into a float32 RGBA target and "
+         "read 16 bytes a pixel back, which no user does for an 8-bit picture: its times are slower, "
+         "and ours/llvmpipe lower, than against the RGBA8 peer of later runs."), "",
         "## Parallel speed-up", "",
         _table(["frame", f"{res['threads']} threads", "1 thread", "speed-up", "target", "met", "load"],
                speedup_rows(group("parallel"))), "",
         "## Against the memory floor", "",
         _table(["frame", "ours", "fill of its RGB bytes", "fill speed", "ours/fill", "target", "met", "load"],
-               floor_rows(group("floor"))), "",
+               floor_rows(group("floor"))) if group("floor") else "Not measured in this run.", "",
         "The floor: `ndarray.fill` (a memset, one core) of a preallocated (H, W, 3) uint8 array, "
         "the bytes of the frame's picture, timed alternately with ours in the same run.", "",
         "## Start-up (fresh process, 160x128 demo scene)", "",
@@ -1134,7 +1137,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     progress.close()
 
     res: dict[str, Any] = {
-        "started": started, "quick": quick, "repeats": repeats, "threads": args.threads,
+        "started": started, "quick": quick, "llvmpipe_target": "rgba8", "repeats": repeats, "threads": args.threads,
         "wall_s": time.perf_counter() - t_start, "machine": machine_info(),
         "scale_160x128": s160, "scale_source": scale_source, "startup": startup, "profile": profile,
         "cases": {g: [c.to_json() for c in cs] for g, cs in cases.items()},

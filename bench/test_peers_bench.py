@@ -131,7 +131,7 @@ def test_a_tiny_run_reports_every_row_and_plots_both_curves(tmp_path) -> None:
         pytest.skip(f"llvmpipe: {lp.skip}")
     assert ratio.get(peers.LLVMPIPE_FLOAT).median > 0
     assert all(c.get(peers.OURS_RAYS).median > 0 for c in cases["cubes"])
-    res = {"started": "now", "quick": True, "repeats": 1, "threads": 2, "machine": peers.machine_info(),
+    res = {"started": "now", "quick": True, "llvmpipe_target": "rgba8", "repeats": 1, "threads": 2, "machine": peers.machine_info(),
            "startup": {"skip": "not run"}, "profile": {}}
     md = peers.report_markdown(res, cases)
     rows = md.splitlines()
@@ -143,6 +143,9 @@ def test_a_tiny_run_reports_every_row_and_plots_both_curves(tmp_path) -> None:
     cube_rows = [r for r in rows if r.startswith("| 1 |") or r.startswith("| 10 |")]
     assert len(cube_rows) == 2 and all("n/a" not in r for r in cube_rows), cube_rows
     assert "<= 0.5x" in cube_rows[1]   # 10 cubes: issue 12's target
+    assert "renders into an RGBA8 target" in md
+    old = peers.report_markdown({k: v for k, v in res.items() if k != "llvmpipe_target"}, cases)
+    assert "rendered into a float32 RGBA target" in old   # a run from before the RGBA8 peer
     pytest.importorskip("matplotlib")
     png = peers.growth_plot(cases, tmp_path / "growth.png")
     assert png and Path(png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -30,7 +30,10 @@ def render_options(args: argparse.Namespace) -> dict:
 
 
 def _render_to_png(scene: Scene, out: str, options: dict) -> None:
+    from ._startup import load_numba_registries_without_scipy_linalg
     from .render import render
+
+    load_numba_registries_without_scipy_linalg()   # SciPy's import skipped: see _startup
 
     frame = render(scene, **options)
     shading = options["shading"]

@@ -1,0 +1,42 @@
+"""Start-up of a rendering command: Numba's registries loaded without importing scipy.linalg.
+
+The first kernel a process loads from Numba's cache makes Numba load its lowering
+registries (``numba.core.cpu.CPUContext.load_additional_registries``, called by
+``target_context.refresh()`` in ``numba.core.caching``).  One of them, ``numba.np.arraymath``,
+runs ``_HAVE_BLAS = _check_blas()`` at import, which imports ``scipy.linalg.cython_blas``
+when SciPy is installed, and with it all of ``scipy.linalg``: SciPy's array-API layer clones
+NumPy's namespace, which imports NumPy's lazy submodules (``numpy.f2py``, and through it
+``charset_normalizer``, ``numpy.testing``, ``unittest``, ...).  That is ~0.26 s of a ~1 s
+``rasterjit render`` here, for an answer rasterjit never uses: ``_HAVE_BLAS`` only chooses
+how Numba compiles ``np.correlate`` / ``np.convolve`` (a BLAS dot or a loop), and no
+rasterjit kernel calls them (nor any BLAS or LAPACK function).
+
+So a command that renders and exits loads the registries once, up front, while
+``scipy.linalg`` cannot be imported, then makes it importable again.  This is for the
+command line's own processes only: a program that imports rasterjit as a library keeps
+Numba's behaviour as it is (its own Numba code may use ``np.correlate``)."""
+from __future__ import annotations
+
+import sys
+
+#: The module whose import the BLAS probe makes (its package is what costs the time).
+_PROBED = "scipy.linalg"
+
+
+def load_numba_registries_without_scipy_linalg() -> bool:
+    """Load Numba's CPU registries with ``scipy.linalg`` hidden from the import system, so
+    Numba's BLAS probe finds no SciPy; True if it did so, False when there was nothing to
+    gain (the registries, or scipy.linalg, were loaded already).  ``scipy.linalg`` is
+    importable again afterwards, for Numba too (its linear-algebra functions import it
+    when they are compiled)."""
+    if "numba.np.arraymath" in sys.modules or _PROBED in sys.modules:
+        return False
+    from numba.core.registry import cpu_target
+
+    sys.modules[_PROBED] = None   # an import of scipy.linalg or below raises ImportError
+    try:
+        cpu_target.target_context.refresh()
+    finally:
+        if sys.modules.get(_PROBED, 0) is None:
+            del sys.modules[_PROBED]
+    return True

@@ -1,0 +1,76 @@
+"""Start-up of `rasterjit render`: Numba's registries are loaded without importing
+scipy.linalg (rasterjit/_startup.py), and nothing else changes (no timing asserted)."""
+import importlib.util
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import rasterjit
+from rasterjit import _startup
+
+ROOT = Path(__file__).resolve().parents[1]
+HAVE_SCIPY = importlib.util.find_spec("scipy") is not None
+
+
+def _run(code: str, tmp_path: Path) -> list[str]:
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT)] + [p for p in [os.environ.get("PYTHONPATH")] if p]))
+    p = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True,
+                       timeout=600)
+    assert p.returncode == 0, p.stderr[-3000:]
+    return p.stdout.split()
+
+
+def test_render_command_does_not_import_scipy_linalg_and_leaves_it_importable(tmp_path):
+    code = """
+import sys
+from rasterjit.cli import main
+assert main(["demo", "-o", "demo.png"]) == 0
+print("scipy.linalg" in sys.modules)
+import numba.np.arraymath as am
+print(am._HAVE_BLAS)
+try:
+    import scipy.linalg
+except ImportError:
+    print("no-scipy")
+else:
+    import numpy as np
+    from numba import njit
+    f = njit(lambda a, b: np.dot(a, b))   # BLAS through scipy.linalg.cython_blas
+    print(f(np.arange(3.0), np.arange(3.0)))
+"""
+    out = _run(code, tmp_path)
+    assert out[-3:-1] == ["False", "False"], out   # scipy.linalg not imported, the probe found no BLAS
+    assert out[-1] == ("5.0" if HAVE_SCIPY else "no-scipy")
+
+
+def test_the_picture_is_the_one_render_gives_without_it(tmp_path):
+    code = """
+import sys
+import rasterjit
+rasterjit.render(rasterjit.demo_scene()).save("lib.png")
+print("numba.np.arraymath" in sys.modules)
+"""
+    assert _run(code, tmp_path)[-1] == "True"
+    _run("from rasterjit.cli import main; main(['demo', '-o', 'cli.png'])", tmp_path)
+    assert (tmp_path / "cli.png").read_bytes() == (tmp_path / "lib.png").read_bytes()
+
+
+def test_nothing_is_done_once_numba_has_loaded_its_registries():
+    rasterjit.render(rasterjit.demo_scene().with_size(32, 24))   # this process has loaded kernels
+    before = sys.modules.get("scipy.linalg")
+    assert _startup.load_numba_registries_without_scipy_linalg() is False
+    assert sys.modules.get("scipy.linalg") is before
+
+
+@pytest.mark.skipif(not HAVE_SCIPY, reason="SciPy not installed: there is no import to skip")
+def test_a_process_that_imported_scipy_linalg_keeps_it(tmp_path):
+    code = """
+import sys
+import scipy.linalg
+from rasterjit import _startup
+print(_startup.load_numba_registries_without_scipy_linalg(), sys.modules["scipy.linalg"] is scipy.linalg)
+"""
+    assert _run(code, tmp_path)[-2:] == ["False", "True"]
