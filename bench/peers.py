@@ -52,8 +52,9 @@ from bench.flat_fill import fill_flat
 from bench.host import CpuMeter, cpu_model, wait_quiet
 
 __all__ = ["Contender", "Case", "measure", "triangle", "segments", "fill_case", "lines_case",
-           "base_scale", "scene_at", "grid_scene", "scene_case", "parallel_case", "stage_profile",
-           "startup_times", "scene_toml", "machine_info", "main"]
+           "base_scale", "scene_at", "grid_scene", "scene_case", "parallel_case", "floor_case",
+           "stage_profile", "startup_times", "scene_toml", "machine_info", "report_markdown",
+           "growth_plot", "main"]
 
 FULL_SIZES = ((160, 128), (320, 240), (640, 480), (1280, 720), (1920, 1080), (3840, 2160))
 QUICK_SIZES = ((160, 128), (640, 480))
@@ -85,6 +86,10 @@ LLVMPIPE_FLOAT = "llvmpipe float32 RGBA (16 B/pixel read-back)"
 #: The second contender of the cube cases: ours with a shadow ray a pixel.
 OURS_RAYS = "ours, shadows=exact"
 EXACT = {"shading": "exact"}
+#: The groups of cases, in the report's order.
+GROUPS = ("ratio", "parallel", "floor", "pixels", "cubes")
+#: One colour a contender in both panels of the growth plot.
+COLORS = {"ours": "tab:blue", OURS_RAYS: "tab:orange", LLVMPIPE: "tab:green"}
 
 
 # ---------------------------------------------------------------------------
@@ -946,7 +951,7 @@ def growth_plot(cases: dict[str, list[Case]], path: Path) -> str | None:
             pts = _curve(cases.get(by, []), by, name)
             if not pts:
                 continue
-            ax.loglog(*zip(*pts), style, label=name)
+            ax.loglog(*zip(*pts), style, label=name, color=COLORS[name])
             if name == "ours" and len(pts) > 1:
                 x1, y1 = pts[-1]
                 xs = [pts[0][0], x1]
@@ -1018,6 +1023,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--lp-threads", type=int, default=2,
                    help="LP_NUM_THREADS for llvmpipe unless already set in the environment (default 2)")
     p.add_argument("--no-startup", action="store_true", help="skip the start-up processes")
+    p.add_argument("--only", nargs="+", choices=GROUPS, metavar="GROUP",
+                   help=f"run only these groups of cases ({', '.join(GROUPS)}); the profile and "
+                        "start-up are set by their own options")
     p.add_argument("--rays-max-cubes", type=int, default=1000, metavar="N",
                    help="time ours with shadows=exact beside the cube cases up to N cubes "
                         "(default 1000: a ray a pixel against every box is slow beyond)")
@@ -1085,7 +1093,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         builders.append(("cubes", f"{n} cubes", lambda n=n: scene_case(
             scene_at(grid_scene(n, base), 640, 480, s160), f"cubes_{n}", f"{n:,} cubes 640x480",
             args.threads, lp, rays=n <= args.rays_max_cubes)))
-    cases: dict[str, list[Case]] = {"ratio": [], "parallel": [], "floor": [], "pixels": [], "cubes": []}
+    if args.only:
+        builders = [b for b in builders if b[0] in args.only]
+    cases: dict[str, list[Case]] = {g: [] for g in GROUPS}
     started = time.strftime("%Y-%m-%d %H:%M:%S %Z")
     t_start = time.perf_counter()
     progress = _Progress(len(builders) + (0 if args.no_startup else 1) + int(args.profile))

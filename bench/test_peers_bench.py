@@ -17,7 +17,6 @@ import sys
 from pathlib import Path
 from typing import Callable
 
-import numpy as np
 import pytest
 
 import rasterjit
