@@ -2,6 +2,8 @@
 #   make host      build/host/librjdev.so: the device core for the host (tests, emulate --core c)
 #   make firmware  build/lpc1769/rasterjit.elf and .bin for an LPC1769 (arm-none-eabi-gcc)
 #   make host-asan the host library with AddressSanitizer + UBSan (tests/hw/test_hw_firmware.py)
+#   make qemu      build/qemu/rasterjit.elf: the same core and flags on QEMU's lm3s6965evb
+#                  (a Cortex-M3; emulate --core qemu, the budget in docs/hw.md)
 #   make check     compile everything with warnings as errors
 CC ?= gcc
 ARM_CC ?= arm-none-eabi-gcc
@@ -12,7 +14,7 @@ BUILD ?= build
 CORE = src/rj_device.c
 HDRS = src/rj_device.h
 
-.PHONY: all host host-asan firmware check clean
+.PHONY: all host host-asan firmware qemu check clean
 all: host
 
 host: $(BUILD)/host/librjdev.so
@@ -29,18 +31,28 @@ $(BUILD)/host-asan/librjdev.so: $(CORE) $(HDRS)
 	$(CC) -std=c99 -O1 -g $(WARN) -fsanitize=address,undefined -fno-sanitize-recover=all \
 	  -fno-omit-frame-pointer -fPIC -shared -Isrc -o $@ $(CORE)
 
-ARM_FLAGS = -mcpu=cortex-m3 -mthumb -std=c99 -Os -ffunction-sections -fdata-sections $(WARN) -Isrc -Ilpc1769
+# one set of flags for every ARM image: the QEMU board runs the LPC1769's core as compiled
+ARM_FLAGS = -mcpu=cortex-m3 -mthumb -std=c99 -Os -ffunction-sections -fdata-sections $(WARN) -Isrc
+ARM_LINK = -nostartfiles -Wl,--gc-sections --specs=nano.specs --specs=nosys.specs
 firmware: $(BUILD)/lpc1769/rasterjit.bin
 
 $(BUILD)/lpc1769/rasterjit.elf: $(CORE) $(HDRS) lpc1769/main.c lpc1769/startup.c lpc1769/lpc1769.h lpc1769/lpc1769.ld
 	@mkdir -p $(dir $@)
-	$(ARM_CC) $(ARM_FLAGS) -nostartfiles -Tlpc1769/lpc1769.ld -Wl,--gc-sections -Wl,-Map=$(BUILD)/lpc1769/rasterjit.map \
-	  --specs=nano.specs --specs=nosys.specs -o $@ $(CORE) lpc1769/main.c lpc1769/startup.c
+	$(ARM_CC) $(ARM_FLAGS) -Ilpc1769 $(ARM_LINK) -Tlpc1769/lpc1769.ld -Wl,-Map=$(BUILD)/lpc1769/rasterjit.map \
+	  -o $@ $(CORE) lpc1769/main.c lpc1769/startup.c
 
 $(BUILD)/lpc1769/rasterjit.bin: $(BUILD)/lpc1769/rasterjit.elf
 	$(ARM_OBJCOPY) -O binary $< $@
 
-check: host firmware
+QEMU_SRC = qemu/main.c qemu/startup.c
+qemu: $(BUILD)/qemu/rasterjit.elf
+
+$(BUILD)/qemu/rasterjit.elf: $(CORE) $(HDRS) $(QEMU_SRC) qemu/board.h qemu/lm3s6965.h qemu/lm3s6965.ld
+	@mkdir -p $(dir $@)
+	$(ARM_CC) $(ARM_FLAGS) -Iqemu $(ARM_LINK) -Tqemu/lm3s6965.ld -Wl,-Map=$(BUILD)/qemu/rasterjit.map \
+	  -o $@ $(CORE) $(QEMU_SRC)
+
+check: host firmware qemu
 
 clean:
 	rm -rf $(BUILD)

@@ -191,8 +191,11 @@ def _add_emulate(subparsers: Any) -> None:
     p.add_argument("--stall-prob", type=_probability, default=0.0, help="probability of a stall per received packet")
     p.add_argument("--stall-ms", type=_positive_float, default=200.0, help="length of a stall (default 200 ms)")
     p.add_argument("--seed", type=int, default=0, help="seed of the fault injection")
-    p.add_argument("--core", choices=("python", "c"), default="python",
-                   help="device core: the Python one or the C firmware core (built with make -C hw/firmware host)")
+    p.add_argument("--core", choices=("python", "c", "qemu"), default="python",
+                   help="device core: the Python one, the C firmware core (make -C hw/firmware host) or "
+                        "the ARM firmware in qemu-system-arm (make -C hw/firmware qemu)")
+    p.add_argument("--firmware", metavar="ELF", default=None,
+                   help="--core qemu: the image (default $RASTERJIT_QEMU_FW)")
     p.set_defaults(func=emulate_command)
 
 

@@ -1,7 +1,8 @@
 """``rasterjit emulate``: a process that behaves like the board (PROTOCOL section 8).
 
 It runs the device side of the protocol (:class:`~rasterjit.hw.device.Device`,
-or the C firmware core with ``--core c``) against an :class:`ST7735` model,
+the C firmware core with ``--core c``, or the ARM firmware image in QEMU with
+``--core qemu``, see :mod:`rasterjit.hw.qemu`) against an :class:`ST7735` model,
 behind a pseudo-terminal (``--pty``, prints the device path) or a loopback TCP
 port (``--tcp 127.0.0.1:PORT``, prints ``socket://HOST:PORT``).  ``--baud``
 paces its reads to a UART's ``baud / 10`` bytes a second; faults (corrupted
@@ -128,7 +129,7 @@ class Emulator:
 
     def __init__(self, config: DeviceConfig, baud: int = 0, faults: FaultConfig | None = None,
                  snapshot: str | None = None, stats_json: str | None = None,
-                 core: str = "python", panel_bgr: bool = False) -> None:
+                 core: str = "python", panel_bgr: bool = False, firmware: str | None = None) -> None:
         self.config = config
         self.lcd = ST7735(panel_bgr=panel_bgr)
         self.pacer = Pacer(baud / 10.0 if baud else 0)
@@ -139,6 +140,7 @@ class Emulator:
         self._out = bytearray()
         self._write: Callable[[bytes], None] = lambda b: None
         self._boots = 1
+        self.firmware = firmware
         self.device = self._make_core(core)
         self._stop = False
 
@@ -149,7 +151,11 @@ class Emulator:
         if core == "c":
             from .cdevice import CDevice
             return CDevice(self.config, self.lcd, self._tx, on_frame=self._frame_done, boot_id=self._boot_id())
-        raise ValueError(f"unknown device core {core!r} (choose python or c)")
+        if core == "qemu":   # the ARM image in QEMU answers from its own thread, straight to the link
+            from .qemu import QemuCore
+            return QemuCore(self.config, self.lcd, lambda b: self._write(b), on_frame=self._frame_done,
+                            boot_id=self._boot_id(), image=self.firmware)
+        raise ValueError(f"unknown device core {core!r} (choose python, c or qemu)")
 
     def _boot_id(self) -> int:
         return (os.getpid() << 8 | self._boots) & 0xFFFFFFFF
@@ -185,9 +191,12 @@ class Emulator:
 
     def stats(self) -> dict:
         """Counters of the device core and of the injected faults."""
-        return {"bytes_in": self.bytes_in, "boots": self._boots, "resets": self._boots - 1,
-                "device": dict(self.device.counters), "faults": dict(self.faults.counts),
-                "lcd_dropped_writes": self.lcd.dropped_writes}
+        out = {"bytes_in": self.bytes_in, "boots": self._boots, "resets": self._boots - 1,
+               "device": dict(self.device.counters), "faults": dict(self.faults.counts),
+               "lcd_dropped_writes": self.lcd.dropped_writes}
+        if hasattr(self.device, "board_stats"):
+            out["board"] = self.device.board_stats()
+        return out
 
     def write_stats(self) -> None:
         """Rewrite ``--stats-json`` (atomically)."""
@@ -206,16 +215,21 @@ class Emulator:
         while pos < len(data):
             z = data.find(b"\x00", pos)
             end = len(data) if z < 0 else z + 1
-            before = self.device.counters["frames_in"]
+            before = self._frames_in()
             self.device.feed(data[pos:end])
             pos = end
-            new = self.device.counters["frames_in"] - before
+            new = self._frames_in() - before
             if self.faults.should_reset(before + new, new):
                 self.reset()
                 return
             pause = self.faults.stall(new)
             if pause:
                 time.sleep(pause)
+
+    def _frames_in(self) -> int:
+        """Frames the core received (the QEMU core counts them as it forwards them)."""
+        n = getattr(self.device, "frames_in", None)
+        return self.device.counters["frames_in"] if n is None else n
 
     def reset(self) -> None:
         """The MCU resets: the core reboots (clears the panel, announces HELLO)."""
@@ -327,7 +341,8 @@ def _read_some(fd: int, n: int) -> bytes | None:
 def run(args) -> int:
     """Entry point of ``rasterjit emulate`` (arguments parsed by :mod:`rasterjit.hw.cli`)."""
     emu = Emulator(args.device_config, baud=args.baud, faults=args.faults, snapshot=args.snapshot,
-                   stats_json=args.stats_json, core=args.core, panel_bgr=args.panel_bgr)
+                   stats_json=args.stats_json, core=args.core, panel_bgr=args.panel_bgr,
+                   firmware=args.firmware)
     signal.signal(signal.SIGTERM, emu.stop)
     signal.signal(signal.SIGINT, emu.stop)
 
@@ -341,4 +356,6 @@ def run(args) -> int:
             emu.serve_tcp(args.tcp_host, args.tcp_port, announce)
     finally:
         emu.write_stats()
+        if hasattr(emu.device, "close"):
+            emu.device.close()
     return 0

@@ -1,0 +1,340 @@
+"""The firmware on an emulated Cortex-M3: QEMU's ``lm3s6965evb`` as a device core.
+
+:class:`QemuCore` has the interface of :class:`rasterjit.hw.device.Device`, but the
+device is the ARM image ``make -C hw/firmware qemu`` builds (the LPC1769's
+``src/rj_device.c`` with the same flags, plus the board layer in
+``hw/firmware/qemu/``) running in ``qemu-system-arm``.  Its UART0 is the link,
+its UART1 carries the panel's SPI bytes with their D/CX level (records described
+in ``hw/firmware/qemu/board.h``), which this bridge feeds to the ST7735 model.
+Resets are QMP ``system_reset``; counters and the stack are read from guest RAM
+with QMP ``pmemsave``.  The image is ``$RASTERJIT_QEMU_FW`` unless given.
+"""
+from __future__ import annotations
+
+import ctypes
+import json
+import os
+import shutil
+import signal
+import socket
+import struct
+import subprocess
+import tempfile
+import threading
+from pathlib import Path
+from typing import Any, Callable
+
+from .device import COUNTERS, DeviceConfig, Lcd
+
+__all__ = ["QemuCore", "QemuError", "firmware_path", "qemu_binary", "INFO_ADDR"]
+
+INFO_ADDR = 0x20000000          # rj_qemu_info_t (board.h) is the first word of SRAM
+INFO_MAGIC = 0x4D514A52
+_INFO_FIELDS = ("magic", "layout", "counters", "ncounters", "stack_bottom", "stack_top",
+                "ring_pauses", "boots", "flags", "feed_calls", "feed_bytes", "feed_ticks_lo",
+                "feed_ticks_hi", "lcd_bytes", "calib_instr", "calib_ticks")
+STACK_PAINT = 0xC5C5C5C5
+REC_FLAG, REC_ESC, CONFIG_MAGIC, ACK_BYTE = 0x7E, 0x7D, 0xA5, 0x06
+MAX_PAYLOAD_LIMIT = 4096        # the board's packet buffer (board.h)
+FLAG_MEASURE = 1
+_BARE = (ord("B"), ord("R"), ord("E"))
+START_TIMEOUT = 10.0
+
+
+class QemuError(RuntimeError):
+    """QEMU or the firmware image is missing, or the guest did not come up."""
+
+
+def qemu_binary() -> str:
+    """``$RASTERJIT_QEMU`` or ``qemu-system-arm`` on the PATH; a clear error if neither."""
+    exe = os.environ.get("RASTERJIT_QEMU") or shutil.which("qemu-system-arm")
+    if not exe:
+        raise QemuError("qemu-system-arm not found: install it (Debian: apt-get install qemu-system-arm) "
+                        "or set RASTERJIT_QEMU to its path")
+    return exe
+
+
+def firmware_path(path: str | os.PathLike[str] | None = None) -> Path:
+    """The QEMU firmware image: ``path``, else ``$RASTERJIT_QEMU_FW``; it must exist."""
+    given = path or os.environ.get("RASTERJIT_QEMU_FW")
+    if not given:
+        raise QemuError("no QEMU firmware image: build it with make -C hw/firmware qemu and pass "
+                        "--firmware hw/firmware/build/qemu/rasterjit.elf (or set RASTERJIT_QEMU_FW)")
+    p = Path(given)
+    if not p.is_file():
+        raise QemuError(f"QEMU firmware image {p} does not exist: build it with make -C hw/firmware qemu")
+    return p
+
+
+def _die_with_parent() -> None:
+    """QEMU must not outlive the emulator, even when that is killed (Linux prctl)."""
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)   # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
+class QemuCore:
+    """The QEMU board as a device core (same interface as :class:`Device`).
+
+    ``tx`` gets the board's answers as they come (from a reader thread); ``on_frame``
+    runs once the panel holds the frame and before the board acknowledges it.
+    ``measure`` starts the image in its timing mode (no panel output, SysTick around
+    every ``rj_feed``) and ``icount`` makes one guest instruction one ns of virtual time.
+    """
+
+    def __init__(self, config: DeviceConfig, lcd: Lcd, tx: Callable[[bytes], None],
+                 on_frame: Callable[[int], None] | None = None, boot_id: int = 1,
+                 image: str | os.PathLike[str] | None = None, measure: bool = False,
+                 icount: bool = False) -> None:
+        if not 0 < config.max_payload <= MAX_PAYLOAD_LIMIT:
+            raise ValueError(f"max_payload must be 1..{MAX_PAYLOAD_LIMIT} for the QEMU board, "
+                             f"got {config.max_payload}")
+        self.image = firmware_path(image)
+        self.config = config
+        self.lcd = lcd
+        self.tx = tx
+        self.on_frame = on_frame
+        self.measure = measure
+        self.frames_in = 0            # frames handed to the board (as rj_feed counts them)
+        self._in_frame = False
+        self._boot_id = boot_id & 0xFFFFFFFF
+        self._booted = threading.Event()
+        self._refused = False
+        self._qmp_lock = threading.Lock()
+        self._send_lock = threading.Lock()
+        self._closed = False
+        self._tmp = tempfile.TemporaryDirectory(prefix="rj-qemu-")
+        self._start(qemu_binary(), icount)
+
+    # -- process and sockets ---------------------------------------------------
+    def _start(self, exe: str, icount: bool) -> None:
+        listeners = []
+        for _ in range(3):
+            s = socket.socket()
+            s.bind(("127.0.0.1", 0))
+            s.listen(1)
+            s.settimeout(START_TIMEOUT)
+            listeners.append(s)
+        p0, p1, pq = (s.getsockname()[1] for s in listeners)
+        cmd = [exe, "-M", "lm3s6965evb", "-nographic", "-monitor", "none", "-kernel", str(self.image),
+               "-serial", f"tcp:127.0.0.1:{p0}", "-serial", f"tcp:127.0.0.1:{p1}",
+               "-qmp", f"tcp:127.0.0.1:{pq}"]
+        if icount:
+            cmd += ["-icount", "shift=0"]
+        self.proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                                     stderr=subprocess.PIPE, preexec_fn=_die_with_parent)
+        try:
+            self._u0, self._u1, self._qmp = (self._accept(s) for s in listeners)
+        finally:
+            for s in listeners:
+                s.close()
+        self._qmp_file = self._qmp.makefile("rb")
+        self._qmp_read()                       # greeting
+        self.qmp("qmp_capabilities")
+        self._threads = [threading.Thread(target=self._link_reader, daemon=True, name="qemu-uart0"),
+                         threading.Thread(target=self._panel_reader, daemon=True, name="qemu-uart1")]
+        for t in self._threads:
+            t.start()
+        self._wait_boot()
+
+    def _accept(self, srv: socket.socket) -> socket.socket:
+        try:
+            conn, _ = srv.accept()
+        except socket.timeout:
+            self.proc.kill()
+            err = self.proc.communicate(timeout=5)[1].decode(errors="replace")
+            raise QemuError(f"qemu-system-arm did not connect within {START_TIMEOUT} s: {err.strip()}") from None
+        conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        conn.settimeout(None)
+        return conn
+
+    def _wait_boot(self) -> None:
+        if not self._booted.wait(START_TIMEOUT):
+            self.close()
+            raise QemuError(f"the QEMU board did not boot within {START_TIMEOUT} s")
+        if self._refused:
+            self.close()
+            raise QemuError(f"the firmware core refused the configuration {self.config}")
+
+    def close(self) -> None:
+        """Stop QEMU and the bridge."""
+        if self._closed:
+            return
+        self._closed = True
+        if self.proc.poll() is None:
+            self.proc.kill()
+        self.proc.wait(10)
+        if self.proc.stderr:
+            self.proc.stderr.close()
+        for s in (self._u0, self._u1, self._qmp):
+            try:
+                s.shutdown(socket.SHUT_RDWR)
+            except OSError:
+                pass
+            s.close()
+        self._qmp_file.close()
+        self._tmp.cleanup()
+
+    def __enter__(self) -> "QemuCore":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # -- QMP -------------------------------------------------------------------
+    def _qmp_read(self) -> dict[str, Any]:
+        line = self._qmp_file.readline()
+        if not line:
+            raise QemuError("QEMU closed its QMP socket")
+        return json.loads(line)
+
+    def qmp(self, command: str, **arguments: Any) -> Any:
+        """Run a QMP command; returns its ``return`` value (events are skipped)."""
+        with self._qmp_lock:
+            msg: dict[str, Any] = {"execute": command}
+            if arguments:
+                msg["arguments"] = arguments
+            self._qmp.sendall(json.dumps(msg).encode() + b"\n")
+            while True:
+                reply = self._qmp_read()
+                if "return" in reply:
+                    return reply["return"]
+                if "error" in reply:
+                    raise QemuError(f"QMP {command}: {reply['error'].get('desc', reply['error'])}")
+
+    def read_memory(self, addr: int, size: int) -> bytes:
+        """``size`` bytes of guest memory at ``addr`` (QMP pmemsave)."""
+        path = os.path.join(self._tmp.name, "mem.bin")
+        self.qmp("pmemsave", val=addr, size=size, filename=path)
+        with open(path, "rb") as f:
+            return f.read()
+
+    def info(self) -> dict[str, int]:
+        """The board's info block (``rj_qemu_info_t`` in board.h)."""
+        raw = self.read_memory(INFO_ADDR, 4 * len(_INFO_FIELDS))
+        info = dict(zip(_INFO_FIELDS, struct.unpack(f"<{len(_INFO_FIELDS)}I", raw)))
+        if info["magic"] != INFO_MAGIC or info["ncounters"] != len(COUNTERS):
+            raise QemuError(f"{self.image} is not the rasterjit QEMU image of this version "
+                            f"(info block magic {info['magic']:#x}, {info['ncounters']} counters)")
+        return info
+
+    # -- device interface ------------------------------------------------------
+    def feed(self, data: bytes) -> None:
+        """Bytes from the link, to UART0 (QEMU holds them while the RX FIFO is full)."""
+        for b in data:   # count frames as rj_feed does: a zero ends a frame that has begun
+            if b:
+                self._in_frame = True
+            elif self._in_frame:
+                self._in_frame = False
+                self.frames_in += 1
+        with self._send_lock:
+            self._u0.sendall(data)
+
+    def boot(self, boot_id: int) -> None:
+        """Reset the board (QMP ``system_reset``); returns once it booted again."""
+        self._boot_id = boot_id & 0xFFFFFFFF
+        self._in_frame = False
+        self._booted.clear()
+        self.qmp("system_reset")
+        self._wait_boot()
+
+    @property
+    def counters(self) -> dict[str, int]:
+        """The firmware core's counters, read from guest RAM."""
+        info = self.info()
+        raw = self.read_memory(info["counters"], 4 * len(COUNTERS))
+        return dict(zip(COUNTERS, struct.unpack(f"<{len(COUNTERS)}I", raw)))
+
+    def board_stats(self) -> dict[str, int]:
+        """What the board layer knows: boots, ring pauses, stack high-water mark (bytes)."""
+        info = self.info()
+        return {"boots": info["boots"], "ring_pauses": info["ring_pauses"],
+                "stack_bytes": info["stack_top"] - info["stack_bottom"],
+                "stack_high_water": self.stack_high_water(info)}
+
+    def stack_high_water(self, info: dict[str, int] | None = None) -> int:
+        """Bytes of the painted stack that were ever written since the last boot."""
+        info = info or self.info()
+        size = info["stack_top"] - info["stack_bottom"]
+        raw = self.read_memory(info["stack_bottom"], size)
+        words = struct.unpack(f"<{size // 4}I", raw)
+        untouched = next((i for i, w in enumerate(words) if w != STACK_PAINT), len(words))
+        return size - 4 * untouched
+
+    # -- the two UART readers --------------------------------------------------
+    def _link_reader(self) -> None:
+        while True:
+            try:
+                data = self._u0.recv(4096)
+            except OSError:
+                return
+            if not data:
+                return
+            self.tx(data)
+
+    def _panel_reader(self) -> None:
+        rec, esc, payload = 0, False, bytearray()
+        while True:
+            try:
+                data = self._u1.recv(65536)
+            except OSError:
+                return
+            if not data:
+                return
+            out = bytearray()   # 'D' bytes of this chunk, handed to the model at once
+            i = 0
+            while i < len(data):
+                b = data[i]
+                i += 1
+                if b == REC_FLAG:
+                    if out:
+                        self.lcd.data(bytes(out))
+                        out.clear()
+                    rec, esc, payload = -1, False, bytearray()
+                    continue
+                if rec == -1:            # the type byte
+                    rec = b
+                    if rec in _BARE:     # records without payload act at once
+                        self._bare_record(rec)
+                        rec = 0
+                    continue
+                if b == REC_ESC:
+                    esc = True
+                    continue
+                if esc:
+                    b ^= 0x20
+                    esc = False
+                if rec == ord("D"):
+                    out.append(b)
+                else:
+                    payload.append(b)
+                    if rec == ord("C"):
+                        self.lcd.command(b)
+                        rec = 0
+                    elif rec == ord("F") and len(payload) == 4:
+                        self._frame_done(int.from_bytes(payload, "little"))
+                        rec = 0
+            if out:
+                self.lcd.data(bytes(out))
+
+    def _bare_record(self, rec: int) -> None:
+        if rec == ord("B"):
+            self._send_config()
+        else:                    # 'R' the core is up (HELLO is on its way), 'E' it refused
+            self._refused = rec == ord("E")
+            self._booted.set()
+
+    def _send_config(self) -> None:
+        c = self.config
+        blob = struct.pack("<BIHHBHHHBBB", CONFIG_MAGIC, self._boot_id, c.width, c.height, c.madctl,
+                           c.x_offset, c.y_offset, c.max_payload, c.credits, c.codings,
+                           FLAG_MEASURE if self.measure else 0)
+        self._u1.sendall(blob)
+
+    def _frame_done(self, frame_id: int) -> None:
+        try:
+            if self.on_frame:
+                self.on_frame(frame_id)
+        finally:
+            self._u1.sendall(bytes([ACK_BYTE]))
