@@ -38,6 +38,7 @@ REC_FLAG, REC_ESC, CONFIG_MAGIC, ACK_BYTE = 0x7E, 0x7D, 0xA5, 0x06
 MAX_PAYLOAD_LIMIT = 4096        # the board's packet buffer (board.h)
 FLAG_MEASURE = 1
 _BARE = (ord("B"), ord("R"), ord("E"))
+_FLAG, _ESC = bytes([REC_FLAG]), bytes([REC_ESC])
 START_TIMEOUT = 10.0
 
 
@@ -104,6 +105,8 @@ class QemuCore:
         self._qmp_lock = threading.Lock()
         self._send_lock = threading.Lock()
         self._closed = False
+        self._rec, self._payload, self._pend = 0, bytearray(), b""   # UART1 parser state
+        self._counters_at: int | None = None
         self._tmp = tempfile.TemporaryDirectory(prefix="rj-qemu-")
         self._start(qemu_binary(), icount)
 
@@ -241,9 +244,10 @@ class QemuCore:
 
     @property
     def counters(self) -> dict[str, int]:
-        """The firmware core's counters, read from guest RAM."""
-        info = self.info()
-        raw = self.read_memory(info["counters"], 4 * len(COUNTERS))
+        """The firmware core's counters, read from guest RAM (one QMP call)."""
+        if self._counters_at is None:
+            self._counters_at = self.info()["counters"]
+        raw = self.read_memory(self._counters_at, 4 * len(COUNTERS))
         return dict(zip(COUNTERS, struct.unpack(f"<{len(COUNTERS)}I", raw)))
 
     def board_stats(self) -> dict[str, int]:
@@ -274,7 +278,6 @@ class QemuCore:
             self.tx(data)
 
     def _panel_reader(self) -> None:
-        rec, esc, payload = 0, False, bytearray()
         while True:
             try:
                 data = self._u1.recv(65536)
@@ -282,41 +285,39 @@ class QemuCore:
                 return
             if not data:
                 return
-            out = bytearray()   # 'D' bytes of this chunk, handed to the model at once
-            i = 0
-            while i < len(data):
-                b = data[i]
-                i += 1
-                if b == REC_FLAG:
-                    if out:
-                        self.lcd.data(bytes(out))
-                        out.clear()
-                    rec, esc, payload = -1, False, bytearray()
+            self._panel_bytes(data)
+
+    def _panel_bytes(self, data: bytes) -> None:
+        """Parse UART1's records (board.h), whole slices at a time: the guest waits
+        while this thread is behind, so the panel stream must not be parsed byte by byte."""
+        parts = (self._pend + data).split(_FLAG)
+        self._pend = b""
+        last = len(parts) - 1
+        for k, part in enumerate(parts):
+            if k:                          # a flag: a new record begins
+                self._rec, self._payload = -1, bytearray()
+            if self._rec == -1:
+                if not part:
                     continue
-                if rec == -1:            # the type byte
-                    rec = b
-                    if rec in _BARE:     # records without payload act at once
-                        self._bare_record(rec)
-                        rec = 0
-                    continue
-                if b == REC_ESC:
-                    esc = True
-                    continue
-                if esc:
-                    b ^= 0x20
-                    esc = False
-                if rec == ord("D"):
-                    out.append(b)
-                else:
-                    payload.append(b)
-                    if rec == ord("C"):
-                        self.lcd.command(b)
-                        rec = 0
-                    elif rec == ord("F") and len(payload) == 4:
-                        self._frame_done(int.from_bytes(payload, "little"))
-                        rec = 0
-            if out:
-                self.lcd.data(bytes(out))
+                self._rec, part = part[0], part[1:]
+                if self._rec in _BARE:     # records without payload act at once
+                    self._bare_record(self._rec)
+                    self._rec = 0
+            if k == last and part.endswith(_ESC):   # an escape cut by the chunk's end
+                part, self._pend = part[:-1], _ESC
+            if not part or self._rec == 0:
+                continue
+            body = part.replace(b"\x7d\x5e", b"\x7e").replace(b"\x7d\x5d", b"\x7d")
+            if self._rec == ord("D"):
+                self.lcd.data(body)
+                continue
+            self._payload += body
+            if self._rec == ord("C"):
+                self.lcd.command(self._payload[0])
+                self._rec = 0
+            elif self._rec == ord("F") and len(self._payload) >= 4:
+                self._rec = 0
+                self._frame_done(int.from_bytes(self._payload[:4], "little"))
 
     def _bare_record(self, rec: int) -> None:
         if rec == ord("B"):

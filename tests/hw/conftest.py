@@ -1,8 +1,15 @@
-"""Fixtures for the hardware-link tests: emulator processes, the C core library."""
+"""Fixtures for the hardware-link tests: emulator processes, the C core library, the QEMU board.
+
+Every test that starts an emulator runs twice: once on the core it asks for (the
+model) and once on the ARM firmware in QEMU (``board`` = ``qemu``), which replaces
+any ``--core`` it passes.  A test parametrized over the host cores runs its QEMU
+variant once (under ``core=python``); the ``core=c`` duplicate is deselected.
+"""
 from __future__ import annotations
 
 import os
 import select
+import shutil
 import subprocess
 import sys
 import time
@@ -68,15 +75,28 @@ class EmulatorProcess:
         return self.proc.returncode
 
 
-@pytest.fixture
-def emulator(tmp_path):
-    """Factory: ``emulator('--pty', '--baud', '0', ...)`` starts one, stopped at teardown."""
+def _on_board(args: tuple[str, ...], image: Path) -> list[str]:
+    """``args`` with the core replaced by the QEMU board running ``image``."""
+    out, it = [], iter(args)
+    for a in it:
+        if a == "--core":
+            next(it)
+        else:
+            out.append(a)
+    return out + ["--core", "qemu", "--firmware", str(image)]
+
+
+@pytest.fixture(params=["model", "qemu"])
+def emulator(request, tmp_path):
+    """Factory: ``emulator('--pty', '--baud', '0', ...)`` starts one, stopped at teardown
+    (on the QEMU board for the ``qemu`` parameter)."""
     procs: list[EmulatorProcess] = []
+    image = request.getfixturevalue("qemu_image") if request.param == "qemu" else None
 
     def start(*args: str) -> EmulatorProcess:
         sub = tmp_path / f"emu{len(procs)}"
         sub.mkdir()
-        p = EmulatorProcess(list(args), sub)
+        p = EmulatorProcess(_on_board(args, image) if image else list(args), sub)
         procs.append(p)
         return p
 
@@ -92,3 +112,36 @@ def c_core():
     assert out.returncode == 0, f"host build of the firmware core failed:\n{out.stdout}\n{out.stderr}"
     from rasterjit.hw.cdevice import load_library
     return load_library()
+
+
+def pytest_collection_modifyitems(config, items):
+    """The QEMU board replaces the host core: keep one QEMU variant per test."""
+    keep, drop = [], []
+    for item in items:
+        params = getattr(getattr(item, "callspec", None), "params", {})
+        (drop if params.get("emulator") == "qemu" and params.get("core") == "c" else keep).append(item)
+    if drop:
+        config.hook.pytest_deselected(items=drop)
+        items[:] = keep
+
+
+def qemu_missing() -> str | None:
+    """Why the QEMU board cannot run here (None when it can)."""
+    if shutil.which("arm-none-eabi-gcc") is None:
+        return "arm-none-eabi-gcc not installed (apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi)"
+    if shutil.which("qemu-system-arm") is None and not os.environ.get("RASTERJIT_QEMU"):
+        return "qemu-system-arm not installed (apt-get install qemu-system-arm)"
+    return None
+
+
+@pytest.fixture(scope="session")
+def qemu_image(tmp_path_factory) -> Path:
+    """``make -C hw/firmware qemu`` into a fresh directory: the image the QEMU board runs."""
+    why = qemu_missing()
+    if why:
+        pytest.skip(why)
+    build = tmp_path_factory.mktemp("fw-build")
+    out = subprocess.run(["make", "-C", str(FIRMWARE), "qemu", f"BUILD={build}"], capture_output=True,
+                         text=True, timeout=300)
+    assert out.returncode == 0, f"make qemu failed:\n{out.stdout}\n{out.stderr}"
+    return build / "qemu" / "rasterjit.elf"
