@@ -4,6 +4,7 @@
 #include <stdint.h>
 #define REG(a) (*(volatile uint32_t *)(a))
 
+#define RCC        REG(0x400FE060)   /* bits 26:23 SYSDIV: QEMU's system clock is 200 MHz / (SYSDIV + 1) */
 #define RCGC1      REG(0x400FE104)   /* run-mode clock gating: bit 0 UART0, bit 1 UART1 */
 
 /* PL011 UARTs: UART0 0x4000C000 (IRQ 5), UART1 0x4000D000 (IRQ 6) */

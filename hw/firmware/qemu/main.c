@@ -167,6 +167,7 @@ int main(void) {
     rj_port_t port = {lcd_cmd, lcd_data, tx, frame_done, 0};
     rj_port_t sink = {sink_cmd, sink_data, tx, sink_frame_done, 0};
 
+    if (measure) RCC &= ~(0xFu << 23);         /* SysTick at 200 MHz: a tick is 5 ns (-icount shift=0: 5 instructions) */
     STRELOAD = 0xFFFFFFu; STCURR = 0; STCTRL = 5;   /* core clock, no interrupt */
     if (measure) calibrate();
 
