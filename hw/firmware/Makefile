@@ -34,15 +34,20 @@ $(BUILD)/host-asan/librjdev.so: $(CORE) $(HDRS)
 # one set of flags for every ARM image: the QEMU board runs the LPC1769's core as compiled
 ARM_FLAGS = -mcpu=cortex-m3 -mthumb -std=c99 -Os -ffunction-sections -fdata-sections $(WARN) -Isrc
 ARM_LINK = -nostartfiles -Wl,--gc-sections --specs=nano.specs --specs=nosys.specs
-firmware: $(BUILD)/lpc1769/rasterjit.bin
+firmware: $(BUILD)/lpc1769/rasterjit.bin $(BUILD)/lpc1769/rasterjit.hex
 
-$(BUILD)/lpc1769/rasterjit.elf: $(CORE) $(HDRS) lpc1769/main.c lpc1769/startup.c lpc1769/lpc1769.h lpc1769/lpc1769.ld
+$(BUILD)/lpc1769/rasterjit.elf: $(CORE) $(HDRS) lpc1769/main.c lpc1769/startup.c lpc1769/lpc1769.h lpc1769/clocks.h lpc1769/lpc1769.ld
 	@mkdir -p $(dir $@)
 	$(ARM_CC) $(ARM_FLAGS) -Ilpc1769 $(ARM_LINK) -Tlpc1769/lpc1769.ld -Wl,-Map=$(BUILD)/lpc1769/rasterjit.map \
 	  -o $@ $(CORE) lpc1769/main.c lpc1769/startup.c
 
-$(BUILD)/lpc1769/rasterjit.bin: $(BUILD)/lpc1769/rasterjit.elf
+# the boot checksum (vector 7) goes into the .bin, and the .hex is made from that .bin
+$(BUILD)/lpc1769/rasterjit.bin: $(BUILD)/lpc1769/rasterjit.elf tools/lpc_checksum.py
 	$(ARM_OBJCOPY) -O binary $< $@
+	python3 tools/lpc_checksum.py $@
+
+$(BUILD)/lpc1769/rasterjit.hex: $(BUILD)/lpc1769/rasterjit.bin
+	$(ARM_OBJCOPY) -I binary -O ihex $< $@
 
 QEMU_SRC = qemu/main.c qemu/startup.c
 qemu: $(BUILD)/qemu/rasterjit.elf

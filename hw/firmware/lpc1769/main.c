@@ -6,6 +6,7 @@
  * with their COBS overhead fit); the main loop feeds the ring to the device core,
  * which streams each checked packet straight to the panel (no framebuffer).
  */
+#include "clocks.h"
 #include "lpc1769.h"
 #include "rj_device.h"
 
@@ -38,38 +39,42 @@ static void delay_ms(uint32_t ms) { uint32_t t = ticks; while (ticks - t < ms) {
 static void clock_100mhz(void) {
     SCS = 1u << 5;                             /* main oscillator on (12 MHz crystal) */
     while (!(SCS & (1u << 6))) {}
-    FLASHCFG = (FLASHCFG & 0xFFFu) | (4u << 12);
+    FLASHCFG = (FLASHCFG & 0xFFFu) | (FLASHTIM << 12);
     CLKSRCSEL = 1;
-    PLL0CFG = (25u - 1) | ((2u - 1) << 16);    /* Fcco = 2 * 12 MHz * 25 / 2 = 300 MHz */
+    PLL0CFG = (PLL0_M - 1) | ((PLL0_N - 1) << 16);   /* Fcco = 2 * 12 MHz * 25 / 2 = 300 MHz */
     PLL0FEED = 0xAA; PLL0FEED = 0x55;
     PLL0CON = 1; PLL0FEED = 0xAA; PLL0FEED = 0x55;
-    CCLKCFG = 3 - 1;                           /* CCLK = 100 MHz */
+    CCLKCFG = CCLK_DIV - 1;                    /* CCLK = 100 MHz */
     while (!(PLL0STAT & (1u << 26))) {}
     PLL0CON = 3; PLL0FEED = 0xAA; PLL0FEED = 0x55;
 }
 
-static void uart0_921600(void) {
+/* 921600 baud: PCLK = CCLK, DL = 5, DIVADDVAL/MULVAL = 5/14 (921053 baud, -0.06 %); the
+ * search (clocks.h) keeps DLL >= 3 with the fractional divider on, as UM10360 requires */
+static void uart0_init(uint32_t baud) {
+    lpc_uart_div_t d = {0, 0, 0, 0, 0, 0};
+    if (lpc_uart_divisor(CCLK_HZ, baud, &d) != 0) for (;;) {}
     PCONP |= 1u << 3;
-    PCLKSEL0 &= ~(3u << 6);                    /* PCLK = CCLK / 4 = 25 MHz */
+    PCLKSEL0 = (PCLKSEL0 & ~(3u << 6)) | (d.pclksel << 6);
     PINSEL0 = (PINSEL0 & ~0xF0u) | 0x50u;      /* P0.2 TXD0, P0.3 RXD0 */
     U0LCR = 0x83;                              /* 8N1, DLAB */
-    U0DLL = 1; U0DLM = 0;
-    U0FDR = 9u | (13u << 4);                   /* 25e6 / (16 * 1 * (1 + 9/13)) = 923 kBd */
+    U0DLL = d.dl & 0xFFu; U0DLM = d.dl >> 8;
+    U0FDR = d.divaddval | (d.mulval << 4);
     U0LCR = 0x03;
     U0FCR = 0x07 | (2u << 6);                  /* FIFOs on, RX trigger at 8 bytes */
     U0IER = 1;                                 /* RX data available */
     NVIC_ISER0 = 1u << UART0_IRQn;
 }
 
-static void ssp0_12mhz(void) {
+static void ssp0_init(void) {
     PCONP |= 1u << 21;
     PCLKSEL1 = (PCLKSEL1 & ~(3u << 10)) | (1u << 10);   /* PCLK_SSP0 = CCLK */
     PINSEL0 = (PINSEL0 & ~(3u << 30)) | (2u << 30);     /* P0.15 SCK0 */
     PINSEL1 = (PINSEL1 & ~(3u << 4)) | (2u << 4);       /* P0.18 MOSI0 */
     FIO0DIR |= CS | DC | RST;
     FIO0SET = CS | RST;
-    SSP0CPSR = 8;                              /* 100 MHz / 8 = 12.5 MHz */
-    SSP0CR0 = 7;                               /* 8-bit, SPI mode 0 */
+    SSP0CPSR = SSP_CPSR;                       /* 100 MHz / 8 = 12.5 MHz (ST7735: >= 66 ns a bit) */
+    SSP0CR0 = 7 | (SSP_SCR << 8);              /* 8-bit, SPI mode 0 */
     SSP0CR1 = 2;                               /* enable */
 }
 
@@ -102,9 +107,9 @@ static void uart_tx(void *ctx, const uint8_t *p, size_t n) {
 
 int main(void) {
     clock_100mhz();
-    STRELOAD = 100000u - 1; STCURR = 0; STCTRL = 7;      /* 1 ms tick */
-    uart0_921600();
-    ssp0_12mhz();
+    STRELOAD = CCLK_HZ / 1000u - 1; STCURR = 0; STCTRL = 7;      /* 1 ms tick */
+    uart0_init(921600);
+    ssp0_init();
     FIO0CLR = RST; delay_ms(10); FIO0SET = RST; delay_ms(120);
     boot_count = (RSID & 1u) ? 1u : boot_count + 1u;     /* power-on resets the count */
     rj_config_t cfg = {160, 128, 0x60, 0, 0, MAX_PAYLOAD, 8, 0x03};

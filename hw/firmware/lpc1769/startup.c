@@ -9,7 +9,7 @@ void SysTick_Handler(void);
 
 static void Default_Handler(void) { for (;;) {} }
 
-/* the checksum at vector 7 is filled in by the flashing tool (lpc21isp/flash magic) */
+/* vector 7 (reserved) holds the boot checksum: tools/lpc_checksum.py writes it into the .bin */
 __attribute__((section(".vectors"), used))
 static void (*const vectors[16 + 35])(void) = {
     (void (*)(void))(&_stack_top), Reset_Handler,
