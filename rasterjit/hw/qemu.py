@@ -21,6 +21,7 @@ import struct
 import subprocess
 import tempfile
 import threading
+import time
 from pathlib import Path
 from typing import Any, Callable
 
@@ -107,6 +108,7 @@ class QemuCore:
         self._closed = False
         self._rec, self._payload, self._pend = 0, bytearray(), b""   # UART1 parser state
         self._counters_at: int | None = None
+        self.panel_bytes = 0          # command and data bytes handed to the model since boot
         self._tmp = tempfile.TemporaryDirectory(prefix="rj-qemu-")
         self._start(qemu_binary(), icount)
 
@@ -250,6 +252,15 @@ class QemuCore:
         raw = self.read_memory(self._counters_at, 4 * len(COUNTERS))
         return dict(zip(COUNTERS, struct.unpack(f"<{len(COUNTERS)}I", raw)))
 
+    def settle(self, timeout: float = 10.0) -> None:
+        """Return once the model holds every panel byte the board has sent so far."""
+        deadline = time.monotonic() + timeout
+        while self.panel_bytes != self.info()["lcd_bytes"]:
+            if time.monotonic() > deadline:
+                raise QemuError(f"the panel stream stalled: {self.panel_bytes} bytes in the model, "
+                                f"{self.info()['lcd_bytes']} sent by the board")
+            time.sleep(0.002)
+
     def board_stats(self) -> dict[str, int]:
         """What the board layer knows: boots, ring pauses, stack high-water mark (bytes)."""
         info = self.info()
@@ -309,10 +320,12 @@ class QemuCore:
                 continue
             body = part.replace(b"\x7d\x5e", b"\x7e").replace(b"\x7d\x5d", b"\x7d")
             if self._rec == ord("D"):
+                self.panel_bytes += len(body)
                 self.lcd.data(body)
                 continue
             self._payload += body
             if self._rec == ord("C"):
+                self.panel_bytes += 1
                 self.lcd.command(self._payload[0])
                 self._rec = 0
             elif self._rec == ord("F") and len(self._payload) >= 4:
@@ -321,6 +334,7 @@ class QemuCore:
 
     def _bare_record(self, rec: int) -> None:
         if rec == ord("B"):
+            self.panel_bytes = 0
             self._send_config()
         else:                    # 'R' the core is up (HELLO is on its way), 'E' it refused
             self._refused = rec == ord("E")

@@ -31,7 +31,7 @@ typedef struct {
     uint32_t flags;                      /* the configuration's flags */
     uint32_t feed_calls, feed_bytes;     /* measure mode: rj_feed calls and bytes */
     uint32_t feed_ticks_lo, feed_ticks_hi;   /* SysTick ticks inside rj_feed */
-    uint32_t lcd_bytes;                  /* bytes sent to the panel */
+    uint32_t lcd_bytes;                  /* bytes sent to the panel since boot */
     uint32_t calib_instr, calib_ticks;   /* a loop of calib_instr instructions took calib_ticks */
 } rj_qemu_info_t;
 

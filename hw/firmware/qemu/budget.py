@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import struct
 import sys
 import threading
@@ -153,11 +154,19 @@ def table(res: dict) -> str:
     return "\n".join(rows)
 
 
+def sizes(map_path: str | Path) -> dict[str, dict[str, int]]:
+    """Output sections of a GNU ld map file: name -> address and size in bytes."""
+    text = Path(map_path).read_text()
+    return {m.group(1): {"addr": int(m.group(2), 16), "size": int(m.group(3), 16)}
+            for m in re.finditer(r"^(\.\w+)\s+0x([0-9a-f]+)\s+0x([0-9a-f]+)", text, re.M)}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("image", help="hw/firmware/build/qemu/rasterjit.elf")
     ap.add_argument("--repeats", type=int, default=3, help="packets of each kind (the fewest instructions count)")
     ap.add_argument("--json", metavar="PATH", help="write the measurements as JSON")
+    ap.add_argument("--lpc-map", metavar="MAP", help="the LPC1769 image's map file: print its flash and RAM use")
     args = ap.parse_args(argv)
     if not Path(args.image).is_file():
         print(f"budget: {args.image} does not exist (make -C hw/firmware qemu)", file=sys.stderr)
@@ -169,6 +178,13 @@ def main(argv: list[str] | None = None) -> int:
     print(f"EOF packet: {res['eof_packet']['instructions']} instructions; "
           f"stack high-water {res['stack_high_water']} bytes; CPI {CPI}, SSP {SSP_HZ / 1e6:g} MHz\n")
     print(table(res))
+    if args.lpc_map:
+        sec = sizes(args.lpc_map)
+        flash = sec[".text"]["size"] + sec.get(".data", {"size": 0})["size"]
+        local = sum(sec[n]["size"] for n in (".data", ".bss", ".noinit") if n in sec)
+        ahb = sec.get(".ahb", {"size": 0})["size"]
+        print(f"\nLPC1769: flash {flash} of 524288 bytes; local SRAM {local} of 32768 bytes "
+              f"(the stack has the other {32768 - local}); AHB SRAM {ahb} of 32768 bytes")
     return 0
 
 

@@ -81,12 +81,14 @@ static void rec_start(uint8_t type) {
 
 static void lcd_cmd(void *ctx, uint8_t cmd) {
     (void)ctx;
+    rj_info.lcd_bytes++;
     rec_start('C');
     rec_byte(cmd);
 }
 
 static void lcd_data(void *ctx, const uint8_t *p, size_t n) {
     (void)ctx;
+    rj_info.lcd_bytes += n;
     if (!in_data) rec_start('D');
     while (n--) rec_byte(*p++);
 }
