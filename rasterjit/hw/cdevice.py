@@ -2,8 +2,9 @@
 
 The same source the LPC1769 firmware compiles is built for the host with
 ``make -C hw/firmware host`` into ``librjdev.so`` and driven through ctypes:
-its LCD bytes go to the ST7735 model, its answers to the link.  Set
-``RASTERJIT_RJDEV`` to use a library elsewhere.
+its LCD bytes go to the ST7735 model, its answers to the link.  The package
+does not look for the library in a source checkout: pass its path, or set
+``RASTERJIT_CDEVICE_LIB`` (``emulate --core c --firmware PATH`` does the former).
 """
 from __future__ import annotations
 
@@ -32,25 +33,30 @@ class _Config(C.Structure):
                 ("credits", C.c_uint8), ("codings", C.c_uint8)]
 
 
-def library_path() -> Path:
-    """Where ``make -C hw/firmware host`` puts the library (or ``$RASTERJIT_RJDEV``)."""
-    env = os.environ.get("RASTERJIT_RJDEV")
-    if env:
-        return Path(env)
-    return Path(__file__).resolve().parents[2] / "hw" / "firmware" / "build" / "host" / "librjdev.so"
+ENV = "RASTERJIT_CDEVICE_LIB"
+_HOW = ("build it with make -C hw/firmware host, then pass its path or set "
+        f"{ENV}=hw/firmware/build/host/librjdev.so")
 
 
-_lib: C.CDLL | None = None
+def library_path(path: str | os.PathLike[str] | None = None) -> Path:
+    """The C core library: ``path``, else ``$RASTERJIT_CDEVICE_LIB``; it must exist."""
+    given = path or os.environ.get(ENV)
+    if not given:
+        raise FileNotFoundError(f"no C device core library given: {_HOW}")
+    p = Path(given)
+    if not p.is_file():
+        raise FileNotFoundError(f"C device core library {p} does not exist: {_HOW}")
+    return p
 
 
-def load_library() -> C.CDLL:
-    """Load librjdev.so once; a clear error says how to build it."""
-    global _lib
-    if _lib is None:
-        path = library_path()
-        if not path.exists():
-            raise FileNotFoundError(f"C device core {path} not built: run make -C hw/firmware host")
-        lib = C.CDLL(str(path))
+_libs: dict[Path, C.CDLL] = {}
+
+
+def load_library(path: str | os.PathLike[str] | None = None) -> C.CDLL:
+    """Load librjdev.so once per path; a clear error says how to build and name it."""
+    where = library_path(path).resolve()
+    if where not in _libs:
+        lib = C.CDLL(str(where))
         lib.rj_init.argtypes = [C.c_void_p, C.POINTER(_Config), C.POINTER(_Port), C.c_void_p, C.c_size_t, C.c_uint32]
         lib.rj_init.restype = C.c_int
         lib.rj_boot.argtypes = [C.c_void_p, C.c_uint32]
@@ -59,8 +65,8 @@ def load_library() -> C.CDLL:
         lib.rj_qoi_check.restype = C.c_int
         lib.rj_crc32.argtypes = [C.c_char_p, C.c_size_t]
         lib.rj_crc32.restype = C.c_uint32
-        _lib = lib
-    return _lib
+        _libs[where] = lib
+    return _libs[where]
 
 
 #: room for rj_device_t, which is opaque here (the library exports its size; checked at start).
@@ -71,8 +77,9 @@ class CDevice:
     """Same interface as :class:`rasterjit.hw.device.Device`, running the C core."""
 
     def __init__(self, config: DeviceConfig, lcd: Lcd, tx: Callable[[bytes], None],
-                 on_frame: Callable[[int], None] | None = None, boot_id: int = 1) -> None:
-        self.lib = load_library()
+                 on_frame: Callable[[int], None] | None = None, boot_id: int = 1,
+                 library: str | os.PathLike[str] | None = None) -> None:
+        self.lib = load_library(library)
         if C.c_size_t.in_dll(self.lib, "rj_state_size").value > _STATE_BYTES:
             raise RuntimeError("rj_device_t is larger than the buffer cdevice.py reserves for it")
         self.config = config

@@ -194,8 +194,9 @@ def _add_emulate(subparsers: Any) -> None:
     p.add_argument("--core", choices=("python", "c", "qemu"), default="python",
                    help="device core: the Python one, the C firmware core (make -C hw/firmware host) or "
                         "the ARM firmware in qemu-system-arm (make -C hw/firmware qemu)")
-    p.add_argument("--firmware", metavar="ELF", default=None,
-                   help="--core qemu: the image (default $RASTERJIT_QEMU_FW)")
+    p.add_argument("--firmware", metavar="PATH", default=None,
+                   help="--core qemu: the ARM image (default $RASTERJIT_QEMU_FW); "
+                        "--core c: librjdev.so (default $RASTERJIT_CDEVICE_LIB)")
     p.set_defaults(func=emulate_command)
 
 

@@ -150,7 +150,8 @@ class Emulator:
             return Device(self.config, self.lcd, self._tx, on_frame=self._frame_done, boot_id=self._boot_id())
         if core == "c":
             from .cdevice import CDevice
-            return CDevice(self.config, self.lcd, self._tx, on_frame=self._frame_done, boot_id=self._boot_id())
+            return CDevice(self.config, self.lcd, self._tx, on_frame=self._frame_done, boot_id=self._boot_id(),
+                           library=self.firmware)
         if core == "qemu":   # the ARM image in QEMU answers from its own thread, straight to the link
             from .qemu import QemuCore
             return QemuCore(self.config, self.lcd, lambda b: self._write(b), on_frame=self._frame_done,

@@ -107,10 +107,12 @@ def emulator(request, tmp_path):
 
 @pytest.fixture(scope="session")
 def c_core():
-    """Build the C device core with the host gcc (``make -C hw/firmware host``)."""
+    """Build the C device core with the host gcc (``make -C hw/firmware host``) and name it in
+    ``$RASTERJIT_CDEVICE_LIB`` for this process and the emulators it starts."""
     out = subprocess.run(["make", "-C", str(FIRMWARE), "host"], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, f"host build of the firmware core failed:\n{out.stdout}\n{out.stderr}"
-    from rasterjit.hw.cdevice import load_library
+    from rasterjit.hw.cdevice import ENV, load_library
+    os.environ[ENV] = str(FIRMWARE / "build" / "host" / "librjdev.so")
     return load_library()
 
 

@@ -28,6 +28,18 @@ def test_device_core_compiles_with_host_gcc_and_warnings_as_errors(tmp_path):
         assert re.search(rf"\b{name}\b", syms), f"{name} missing from {lib}"
 
 
+def test_the_c_core_library_must_be_named_with_a_clear_error(monkeypatch, tmp_path):
+    from rasterjit.hw.cdevice import ENV, library_path
+    monkeypatch.delenv(ENV, raising=False)
+    with pytest.raises(FileNotFoundError, match="RASTERJIT_CDEVICE_LIB"):
+        library_path()
+    with pytest.raises(FileNotFoundError, match="nothere.so does not exist: build it with make"):
+        library_path(tmp_path / "nothere.so")
+    monkeypatch.setenv(ENV, str(tmp_path / "nothere.so"))
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        library_path()
+
+
 def test_c_core_state_fits_the_buffer_the_python_wrapper_gives_it(c_core):
     import ctypes
 
@@ -59,7 +71,7 @@ def test_c_core_has_no_memory_errors_on_bad_input_under_asan_and_ubsan(tmp_path)
     assert out.returncode == 0, out.stdout + out.stderr
     runtimes = [subprocess.run(["gcc", f"-print-file-name={lib}"], capture_output=True, text=True).stdout.strip()
                 for lib in ("libasan.so", "libubsan.so")]
-    env = {**os.environ, "RASTERJIT_RJDEV": str(tmp_path / "host-asan" / "librjdev.so"),
+    env = {**os.environ, "RASTERJIT_CDEVICE_LIB": str(tmp_path / "host-asan" / "librjdev.so"),
            "LD_PRELOAD": " ".join(runtimes), "ASAN_OPTIONS": "detect_leaks=0:abort_on_error=1",
            "PYTHONPATH": os.pathsep.join([str(FIRMWARE.parents[1]), str(Path(__file__).parent)])}
     res = subprocess.run([sys.executable, str(Path(__file__).with_name("asan_feed.py")), "80"], env=env,
