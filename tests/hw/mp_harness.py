@@ -1,12 +1,12 @@
 # Run by the MicroPython unix port (tests/hw/test_hw_micropython.py):
-#   micropython mp_harness.py DIR_OF_RJDEVICE INPUT OUTPUT CONFIG
-# feeds INPUT to rjdevice.Device in 61-byte chunks and writes the SPI bus and the
+#   micropython mp_harness.py DIR_OF_RJDEVICE INPUT OUTPUT CONFIG [MODULE]
+# feeds INPUT to MODULE.Device (rjdevice, or rjfast for the viper one) in 61-byte chunks and writes the SPI bus and the
 # link as records: b"C" cmd | b"D" u32 length, bytes | b"T" u32 length, bytes.
 import struct
 import sys
 
 sys.path.insert(0, sys.argv[1])
-import rjdevice  # noqa: E402
+module = __import__(sys.argv[5] if len(sys.argv) > 5 else "rjdevice")  # noqa: E402
 
 out = open(sys.argv[3], "wb")
 
@@ -24,7 +24,7 @@ def tx(d):
 
 
 config = tuple(int(v) for v in sys.argv[4].split(","))
-dev = rjdevice.Device(config, cmd, data, tx, 0x1234)
+dev = module.Device(config, cmd, data, tx, 0x1234)
 stream = open(sys.argv[2], "rb").read()
 for i in range(0, len(stream), 61):
     dev.feed(stream[i:i + 61])
