@@ -232,11 +232,28 @@ def _emulate_config(args: argparse.Namespace) -> None:
     args.faults = FaultConfig(corrupt=args.corrupt, drop=args.drop, reset_prob=args.reset_prob,
                               reset_after=_counts(args.reset_after), stall_prob=args.stall_prob,
                               stall_ms=args.stall_ms, seed=args.seed)
+    _check_core(args)
     if args.tcp:
         host, _, port = args.tcp.rpartition(":")
         if not host or not port.isdigit() or not 0 <= int(port) <= 65535:
             raise UsageError(f"--tcp must be HOST:PORT, e.g. 127.0.0.1:7735, got {args.tcp!r}")
         args.tcp_host, args.tcp_port = host, int(port)
+
+
+def _check_core(args: argparse.Namespace) -> None:
+    """The C library or the QEMU board and its image must be there before serving."""
+    if args.core == "c":
+        from .cdevice import library_path
+        try:
+            library_path(args.firmware)
+        except FileNotFoundError as e:
+            raise UsageError(str(e)) from None
+    elif args.core == "qemu":
+        from .qemu import QemuError, check_setup
+        try:
+            check_setup(args.firmware, args.max_payload)
+        except QemuError as e:
+            raise UsageError(str(e)) from None
 
 
 # ---------------------------------------------------------------------------

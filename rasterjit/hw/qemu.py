@@ -27,7 +27,7 @@ from typing import Any, Callable
 
 from .device import COUNTERS, DeviceConfig, Lcd
 
-__all__ = ["QemuCore", "QemuError", "firmware_path", "qemu_binary", "INFO_ADDR"]
+__all__ = ["QemuCore", "QemuError", "check_setup", "firmware_path", "qemu_binary", "INFO_ADDR"]
 
 INFO_ADDR = 0x20000000          # rj_qemu_info_t (board.h) is the first word of SRAM
 INFO_MAGIC = 0x4D514A52
@@ -49,7 +49,10 @@ class QemuError(RuntimeError):
 
 def qemu_binary() -> str:
     """``$RASTERJIT_QEMU`` or ``qemu-system-arm`` on the PATH; a clear error if neither."""
-    exe = os.environ.get("RASTERJIT_QEMU") or shutil.which("qemu-system-arm")
+    given = os.environ.get("RASTERJIT_QEMU")
+    exe = shutil.which(given) if given else shutil.which("qemu-system-arm")
+    if given and not exe:
+        raise QemuError(f"RASTERJIT_QEMU={given} is not an executable qemu-system-arm")
     if not exe:
         raise QemuError("qemu-system-arm not found: install it (Debian: apt-get install qemu-system-arm) "
                         "or set RASTERJIT_QEMU to its path")
@@ -66,6 +69,16 @@ def firmware_path(path: str | os.PathLike[str] | None = None) -> Path:
     if not p.is_file():
         raise QemuError(f"QEMU firmware image {p} does not exist: build it with make -C hw/firmware qemu")
     return p
+
+
+def check_setup(image: str | os.PathLike[str] | None, max_payload: int) -> Path:
+    """What ``emulate --core qemu`` needs before it starts: QEMU, the image, a packet size
+    the board's buffer holds.  Raises :class:`QemuError` naming what is missing or wrong."""
+    qemu_binary()
+    if not 0 < max_payload <= MAX_PAYLOAD_LIMIT:
+        raise QemuError(f"--max-payload must be 1..{MAX_PAYLOAD_LIMIT} for the QEMU board "
+                        f"(its packet buffer), got {max_payload}")
+    return firmware_path(image)
 
 
 def _die_with_parent() -> None:

@@ -193,3 +193,23 @@ def test_map_file_sizes_agree_with_the_elf(qemu_image):
     for name in (".text", ".data", ".bss", ".stack"):
         assert sec[name]["size"] == elf[name], name
     assert sec[".data"]["addr"] == 0x20000000       # the info block is the first word of SRAM
+
+
+@pytest.mark.parametrize("args, env, message", [
+    (["--core", "qemu"], {}, "no QEMU firmware image: build it with make -C hw/firmware qemu"),
+    (["--core", "qemu", "--firmware", "nothere.elf"], {}, "nothere.elf does not exist"),
+    (["--core", "qemu", "--max-payload", "5000"], {"RASTERJIT_QEMU_FW": "x"}, "--max-payload must be 1..4096"),
+    (["--core", "qemu"], {"RASTERJIT_QEMU": "/nonexistent/qemu"}, "RASTERJIT_QEMU=/nonexistent/qemu is not an executable"),
+    (["--core", "c", "--firmware", "nothere.so"], {}, "nothere.so does not exist: build it with make"),
+])
+def test_emulate_names_what_the_core_is_missing_with_exit_2(args, env, message, tmp_path):
+    import os
+    import sys
+
+    from conftest import ROOT
+    base = {k: v for k, v in os.environ.items()
+            if k not in ("RASTERJIT_QEMU_FW", "RASTERJIT_QEMU", "RASTERJIT_CDEVICE_LIB")}
+    out = subprocess.run([sys.executable, "-m", "rasterjit.hw.cli", "emulate", "--pty", *args], cwd=tmp_path,
+                         env={**base, **env, "PYTHONPATH": str(ROOT)}, capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2, out.stderr
+    assert message in out.stderr and "Traceback" not in out.stderr
