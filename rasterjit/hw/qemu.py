@@ -132,7 +132,6 @@ class QemuCore:
             s = socket.socket()
             s.bind(("127.0.0.1", 0))
             s.listen(1)
-            s.settimeout(START_TIMEOUT)
             listeners.append(s)
         p0, p1, pq = (s.getsockname()[1] for s in listeners)
         cmd = [exe, "-M", "lm3s6965evb", "-nographic", "-monitor", "none", "-kernel", str(self.image),
@@ -148,8 +147,11 @@ class QemuCore:
             for s in listeners:
                 s.close()
         self._qmp_file = self._qmp.makefile("rb")
-        self._qmp_read()                       # greeting
-        self.qmp("qmp_capabilities")
+        try:
+            self._qmp_read()                   # greeting
+            self.qmp("qmp_capabilities")
+        except (OSError, ValueError, QemuError):
+            self._fail_start()
         self._threads = [threading.Thread(target=self._link_reader, daemon=True, name="qemu-uart0"),
                          threading.Thread(target=self._panel_reader, daemon=True, name="qemu-uart1")]
         for t in self._threads:
@@ -157,15 +159,26 @@ class QemuCore:
         self._wait_boot()
 
     def _accept(self, srv: socket.socket) -> socket.socket:
-        try:
-            conn, _ = srv.accept()
-        except socket.timeout:
-            self.proc.kill()
-            err = self.proc.communicate(timeout=5)[1].decode(errors="replace")
-            raise QemuError(f"qemu-system-arm did not connect within {START_TIMEOUT} s: {err.strip()}") from None
+        srv.settimeout(0.05)
+        deadline = time.monotonic() + START_TIMEOUT
+        while True:
+            try:
+                conn, _ = srv.accept()
+                break
+            except socket.timeout:
+                if self.proc.poll() is None and time.monotonic() < deadline:
+                    continue
+                self._fail_start()
         conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         conn.settimeout(None)
         return conn
+
+    def _fail_start(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.kill()
+        err = self.proc.communicate(timeout=5)[1].decode(errors="replace").strip()
+        raise QemuError(f"qemu-system-arm did not start the board ({self.image}): "
+                        f"{err or 'no answer within %g s' % START_TIMEOUT}") from None
 
     def _wait_boot(self) -> None:
         if not self._booted.wait(START_TIMEOUT):

@@ -213,3 +213,12 @@ def test_emulate_names_what_the_core_is_missing_with_exit_2(args, env, message, 
                          env={**base, **env, "PYTHONPATH": str(ROOT)}, capture_output=True, text=True, timeout=60)
     assert out.returncode == 2, out.stderr
     assert message in out.stderr and "Traceback" not in out.stderr
+
+
+def test_an_image_that_is_not_the_board_fails_with_qemus_reason(qemu_image, tmp_path):
+    from rasterjit.hw.qemu import QemuCore, QemuError
+    from rasterjit.hw.st7735 import ST7735
+    junk = tmp_path / "junk.elf"
+    junk.write_bytes(b"not an image")
+    with pytest.raises(QemuError, match="did not start the board .*junk.elf"):
+        QemuCore(CONFIG, ST7735(), lambda b: None, image=junk)
