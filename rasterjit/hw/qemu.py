@@ -68,6 +68,10 @@ def firmware_path(path: str | os.PathLike[str] | None = None) -> Path:
     p = Path(given)
     if not p.is_file():
         raise QemuError(f"QEMU firmware image {p} does not exist: build it with make -C hw/firmware qemu")
+    with open(p, "rb") as f:
+        head = f.read(20)
+    if head[:4] != b"\x7fELF" or head[18:20] != b"\x28\x00":   # EM_ARM, little-endian
+        raise QemuError(f"{p} is not an ARM ELF image: build it with make -C hw/firmware qemu")
     return p
 
 
@@ -101,7 +105,7 @@ class QemuCore:
     def __init__(self, config: DeviceConfig, lcd: Lcd, tx: Callable[[bytes], None],
                  on_frame: Callable[[int], None] | None = None, boot_id: int = 1,
                  image: str | os.PathLike[str] | None = None, measure: bool = False,
-                 icount: bool = False) -> None:
+                 icount: bool = False, boot_timeout: float = START_TIMEOUT) -> None:
         if not 0 < config.max_payload <= MAX_PAYLOAD_LIMIT:
             raise ValueError(f"max_payload must be 1..{MAX_PAYLOAD_LIMIT} for the QEMU board, "
                              f"got {config.max_payload}")
@@ -122,6 +126,7 @@ class QemuCore:
         self._rec, self._payload, self._pend = 0, bytearray(), b""   # UART1 parser state
         self._counters_at: int | None = None
         self.panel_bytes = 0          # command and data bytes handed to the model since boot
+        self.boot_timeout = boot_timeout
         self._tmp = tempfile.TemporaryDirectory(prefix="rj-qemu-")
         self._start(qemu_binary(), icount)
 
@@ -181,9 +186,10 @@ class QemuCore:
                         f"{err or 'no answer within %g s' % START_TIMEOUT}") from None
 
     def _wait_boot(self) -> None:
-        if not self._booted.wait(START_TIMEOUT):
+        if not self._booted.wait(self.boot_timeout):
             self.close()
-            raise QemuError(f"the QEMU board did not boot within {START_TIMEOUT} s")
+            raise QemuError(f"the QEMU board did not boot within {self.boot_timeout:g} s: is {self.image} "
+                            "the image make -C hw/firmware qemu builds?")
         if self._refused:
             self.close()
             raise QemuError(f"the firmware core refused the configuration {self.config}")

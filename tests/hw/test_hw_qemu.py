@@ -137,6 +137,11 @@ def test_well_formed_packets_with_any_fields_on_the_arm_core(qemu_board, x, y, w
 
 # --- the budget and the memory -------------------------------------------------------
 
+def _firmware_dir():
+    from conftest import FIRMWARE
+    return FIRMWARE
+
+
 def _budget():
     from conftest import FIRMWARE
     spec = importlib.util.spec_from_file_location("rj_budget", FIRMWARE / "qemu" / "budget.py")
@@ -220,5 +225,11 @@ def test_an_image_that_is_not_the_board_fails_with_qemus_reason(qemu_image, tmp_
     from rasterjit.hw.st7735 import ST7735
     junk = tmp_path / "junk.elf"
     junk.write_bytes(b"not an image")
-    with pytest.raises(QemuError, match="did not start the board .*junk.elf"):
+    with pytest.raises(QemuError, match="junk.elf is not an ARM ELF image"):
         QemuCore(CONFIG, ST7735(), lambda b: None, image=junk)
+    lpc = qemu_image.parents[1] / "lpc1769" / "rasterjit.elf"     # an ARM image, but another board's
+    out = subprocess.run(["make", "-C", str(_firmware_dir()), "firmware",
+                          f"BUILD={qemu_image.parents[1]}"], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    with pytest.raises(QemuError, match="(did not start the board|did not boot within).*lpc1769"):
+        QemuCore(CONFIG, ST7735(), lambda b: None, image=lpc, boot_timeout=1.0)
