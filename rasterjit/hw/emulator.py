@@ -343,7 +343,7 @@ def run(args) -> int:
     """Entry point of ``rasterjit emulate`` (arguments parsed by :mod:`rasterjit.hw.cli`)."""
     emu = Emulator(args.device_config, baud=args.baud, faults=args.faults, snapshot=args.snapshot,
                    stats_json=args.stats_json, core=args.core, panel_bgr=args.panel_bgr,
-                   firmware=args.firmware)
+                   firmware=getattr(args, "firmware", None))
     signal.signal(signal.SIGTERM, emu.stop)
     signal.signal(signal.SIGINT, emu.stop)
 
