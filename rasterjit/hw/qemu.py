@@ -140,7 +140,7 @@ class QemuCore:
             listeners.append(s)
         p0, p1, pq = (s.getsockname()[1] for s in listeners)
         cmd = [exe, "-M", "lm3s6965evb", "-nographic", "-monitor", "none", "-kernel", str(self.image),
-               "-serial", f"tcp:127.0.0.1:{p0}", "-serial", f"tcp:127.0.0.1:{p1}",
+               "-serial", f"tcp:127.0.0.1:{p0},nodelay=on", "-serial", f"tcp:127.0.0.1:{p1},nodelay=on",
                "-qmp", f"tcp:127.0.0.1:{pq}"]
         if icount:
             cmd += ["-icount", "shift=0"]
