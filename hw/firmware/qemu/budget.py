@@ -21,6 +21,7 @@ import re
 import struct
 import sys
 import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -88,7 +89,12 @@ class Probe:
         with self.cond:
             if not self.cond.wait_for(lambda: self.answers >= want, 30):
                 raise RuntimeError("the board did not answer a packet within 30 s")
-        after = self.core.info()
+        # the ACK leaves from inside rj_feed; its ticks count once that call returns
+        deadline = time.monotonic() + 30
+        while (after := self.core.info())["feed_bytes"] < before["feed_bytes"] + len(wire):
+            if time.monotonic() > deadline:
+                raise RuntimeError("the board did not account for a packet within 30 s")
+            time.sleep(0.001)
         ticks = ((after["feed_ticks_hi"] << 32 | after["feed_ticks_lo"])
                  - (before["feed_ticks_hi"] << 32 | before["feed_ticks_lo"]))
         per_tick = after["calib_instr"] / after["calib_ticks"]
