@@ -120,7 +120,7 @@ class QemuCore:
         self._boot_id = boot_id & 0xFFFFFFFF
         self._booted = threading.Event()
         self._refused = False
-        self._qmp_lock = threading.Lock()
+        self._qmp_lock = threading.RLock()
         self._send_lock = threading.Lock()
         self._closed = False
         self._rec, self._payload, self._pend = 0, bytearray(), b""   # UART1 parser state
@@ -243,9 +243,10 @@ class QemuCore:
     def read_memory(self, addr: int, size: int) -> bytes:
         """``size`` bytes of guest memory at ``addr`` (QMP pmemsave)."""
         path = os.path.join(self._tmp.name, "mem.bin")
-        self.qmp("pmemsave", val=addr, size=size, filename=path)
-        with open(path, "rb") as f:
-            return f.read()
+        with self._qmp_lock:   # one file for every read: no other read in between
+            self.qmp("pmemsave", val=addr, size=size, filename=path)
+            with open(path, "rb") as f:
+                return f.read()
 
     def info(self) -> dict[str, int]:
         """The board's info block (``rj_qemu_info_t`` in board.h)."""

@@ -103,9 +103,11 @@ def same_as_python(board: QemuBoard, stream: bytes, chunk: int) -> None:
 
 
 def test_a_valid_frame_runs_the_same_on_the_arm_core(qemu_board):
+    boots = qemu_board.core.board_stats()["boots"]
     stream = b"".join(valid_stream(small_frame(1)))
-    same_as_python(qemu_board, stream, 97)
+    same_as_python(qemu_board, stream, 97)      # after a QMP system_reset
     assert qemu_board.core.counters["frames_done"] == 1
+    assert qemu_board.core.board_stats()["boots"] == boots + 1   # counted across the reset
 
 
 @pytest.mark.parametrize("case", sorted(BAD))

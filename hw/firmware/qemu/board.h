@@ -27,7 +27,7 @@ typedef struct {
     uint32_t counters, ncounters;        /* address of rj_device_t.counters, how many */
     uint32_t stack_bottom, stack_top;    /* painted with STACK_PAINT at reset */
     uint32_t ring_pauses;                /* times the receive ring filled (RX paused) */
-    uint32_t boots;
+    uint32_t boots;                      /* since power-on (kept in .noinit) */
     uint32_t flags;                      /* the configuration's flags */
     uint32_t feed_calls, feed_bytes;     /* measure mode: rj_feed calls and bytes */
     uint32_t feed_ticks_lo, feed_ticks_hi;   /* SysTick ticks inside rj_feed */

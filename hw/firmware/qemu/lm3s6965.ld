@@ -1,6 +1,7 @@
 /* QEMU lm3s6965evb: 256 KiB flash, 64 KiB SRAM.  The info block (board.h) is the first
  * word of SRAM, so the host finds it without a symbol table; the stack is a fixed
- * region that the reset handler paints, for the high-water mark. */
+ * region that the reset handler paints, for the high-water mark; .noinit survives a
+ * reset (QEMU's system_reset reloads only the image's loadable sections). */
 MEMORY
 {
   FLASH (rx)  : ORIGIN = 0x00000000, LENGTH = 256K
@@ -22,6 +23,7 @@ SECTIONS
   .bss (NOLOAD) : {
     _sbss = .; *(.bss*) *(COMMON); . = ALIGN(4); _ebss = .;
   } > RAM
+  .noinit (NOLOAD) : { *(.noinit*) } > RAM
   .stack (NOLOAD) : {
     . = ALIGN(8); _stack_bottom = .; . += STACK_SIZE; _stack_top = .;
   } > RAM

@@ -27,6 +27,11 @@ rj_qemu_info_t rj_info = {
 
 extern uint32_t _stack_bottom, _stack_top;
 
+/* boots since power-on: kept across resets, zeroed when the magic is not there */
+#define NOINIT_MAGIC 0xB007C0DEu
+static uint32_t noinit_magic __attribute__((section(".noinit")));
+static uint32_t boot_count __attribute__((section(".noinit")));
+
 /* ---- UART0: the link ---- */
 void UART0_IRQHandler(void) {
     while (!(UFR(UART0) & FR_RXFE)) {
@@ -153,7 +158,8 @@ int main(void) {
     uart_init(UART1);
     rj_info.stack_bottom = (uint32_t)(uintptr_t)&_stack_bottom;
     rj_info.stack_top = (uint32_t)(uintptr_t)&_stack_top;
-    rj_info.boots++;
+    if (noinit_magic != NOINIT_MAGIC) { noinit_magic = NOINIT_MAGIC; boot_count = 0; }
+    rj_info.boots = ++boot_count;
 
     /* ask the bridge for the panel and the boot id */
     rec_start('B');
