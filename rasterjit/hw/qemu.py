@@ -40,6 +40,7 @@ MAX_PAYLOAD_LIMIT = 4096        # the board's packet buffer (board.h)
 FLAG_MEASURE = 1
 _BARE = (ord("B"), ord("R"), ord("E"))
 _FLAG, _ESC = bytes([REC_FLAG]), bytes([REC_ESC])
+_F_BYTES = 4 * (1 + len(COUNTERS) + 3)   # 'F': frame id, counters, boots, ring pauses, stack
 START_TIMEOUT = 10.0
 
 
@@ -126,6 +127,8 @@ class QemuCore:
         self._rec, self._payload, self._pend = 0, bytearray(), b""   # UART1 parser state
         self._counters_at: int | None = None
         self.panel_bytes = 0          # command and data bytes handed to the model since boot
+        self._frame_view: tuple[dict[str, int], dict[str, int]] | None = None
+        self._stack_bytes = 0
         self.boot_timeout = boot_timeout
         self._tmp = tempfile.TemporaryDirectory(prefix="rj-qemu-")
         self._start(qemu_binary(), icount)
@@ -162,6 +165,8 @@ class QemuCore:
         for t in self._threads:
             t.start()
         self._wait_boot()
+        info = self.info()
+        self._stack_bytes = info["stack_top"] - info["stack_bottom"]
 
     def _accept(self, srv: socket.socket) -> socket.socket:
         srv.settimeout(0.05)
@@ -279,7 +284,11 @@ class QemuCore:
 
     @property
     def counters(self) -> dict[str, int]:
-        """The firmware core's counters, read from guest RAM (one QMP call)."""
+        """The firmware core's counters: during ``on_frame`` the snapshot the board sent
+        with the frame, otherwise read from guest RAM (one QMP call)."""
+        view = self._snapshot()
+        if view:
+            return dict(view[0])
         if self._counters_at is None:
             self._counters_at = self.info()["counters"]
         raw = self.read_memory(self._counters_at, 4 * len(COUNTERS))
@@ -296,6 +305,9 @@ class QemuCore:
 
     def board_stats(self) -> dict[str, int]:
         """What the board layer knows: boots, ring pauses, stack high-water mark (bytes)."""
+        view = self._snapshot()
+        if view:
+            return dict(view[1])
         info = self.info()
         return {"boots": info["boots"], "ring_pauses": info["ring_pauses"],
                 "stack_bytes": info["stack_top"] - info["stack_bottom"],
@@ -361,9 +373,9 @@ class QemuCore:
                 self.panel_bytes += 1
                 self.lcd.command(self._payload[0])
                 self._rec = 0
-            elif self._rec == ord("F") and len(self._payload) >= 4:
+            elif self._rec == ord("F") and len(self._payload) >= _F_BYTES:
                 self._rec = 0
-                self._frame_done(int.from_bytes(self._payload[:4], "little"))
+                self._frame_done(struct.unpack_from(f"<{_F_BYTES // 4}I", self._payload))
 
     def _bare_record(self, rec: int) -> None:
         if rec == ord("B"):
@@ -380,9 +392,22 @@ class QemuCore:
                            FLAG_MEASURE if self.measure else 0)
         self._u1.sendall(blob)
 
-    def _frame_done(self, frame_id: int) -> None:
+    def _frame_done(self, words: tuple[int, ...]) -> None:
+        """A frame is on the panel: run ``on_frame`` with the board's own snapshot of its
+        counters at hand (no QMP on this path), then let the board acknowledge."""
+        n = len(COUNTERS)
+        counters = dict(zip(COUNTERS, words[1:1 + n]))
+        boots, pauses, stack = words[1 + n:4 + n]
+        self._frame_view = (counters, {"boots": boots, "ring_pauses": pauses,
+                                       "stack_bytes": self._stack_bytes, "stack_high_water": stack})
         try:
             if self.on_frame:
-                self.on_frame(frame_id)
+                self.on_frame(words[0])
         finally:
+            self._frame_view = None
             self._u1.sendall(bytes([ACK_BYTE]))
+
+    def _snapshot(self) -> tuple[dict[str, int], dict[str, int]] | None:
+        """The frame-done snapshot, to the thread that runs ``on_frame`` only."""
+        view = self._frame_view
+        return view if view is not None and threading.current_thread() is self._threads[1] else None

@@ -105,7 +105,17 @@ def same_as_python(board: QemuBoard, stream: bytes, chunk: int) -> None:
 def test_a_valid_frame_runs_the_same_on_the_arm_core(qemu_board):
     boots = qemu_board.core.board_stats()["boots"]
     stream = b"".join(valid_stream(small_frame(1)))
-    same_as_python(qemu_board, stream, 97)      # after a QMP system_reset
+    seen = []   # what each core reports while its frame-done callback runs
+    qemu_board.core.on_frame = lambda fid: seen.append(("qemu", fid, qemu_board.core.counters))
+    py = Board("python")
+    py.core.on_frame = lambda fid: seen.append(("python", fid, dict(py.core.counters)))
+    try:
+        for i in range(0, len(stream), 97):
+            py.feed(stream[i:i + 97])
+        same_as_python(qemu_board, stream, 97)      # after a QMP system_reset
+    finally:
+        qemu_board.core.on_frame = None
+    assert [k for k, _, _ in seen] == ["python", "qemu"] and seen[0][1:] == seen[1][1:]
     assert qemu_board.core.counters["frames_done"] == 1
     assert qemu_board.core.board_stats()["boots"] == boots + 1   # counted across the reset
 

@@ -2,11 +2,15 @@
  *
  * UART0 carries the link (hw/PROTOCOL.md).  UART1 carries what would be on the
  * panel's SPI bus, as records: 0x7E, a type byte, then the payload with 0x7E and 0x7D
- * escaped as 0x7D, byte ^ 0x20.  Types: 'C' one command byte (D/CX low), 'D' data
- * bytes (D/CX high) up to the next 0x7E, 'B' the board booted and waits for its
- * configuration, 'R' the core is up (its HELLO is sent), 'F' u32 frame id (the board waits for one ACK_BYTE before going on),
- * 'E' the core refused the configuration.  On 'B' the bridge answers on UART1 with
- * CONFIG_MAGIC and rj_qemu_config_t's fields, little-endian, packed (CONFIG_BYTES).
+ * escaped as 0x7D, byte ^ 0x20.  Types:
+ *   'C' one command byte (D/CX low);   'D' data bytes (D/CX high) up to the next 0x7E;
+ *   'B' the board booted and waits for its configuration;
+ *   'R' the core is up (its HELLO is sent);   'E' the core refused the configuration;
+ *   'F' a frame is on the panel: u32 frame id, the RJ_NCOUNTERS counters, boots, ring
+ *       pauses, stack high-water mark (u32 each); the board then waits for ACK_BYTE.
+ * On 'B' the bridge answers on UART1 with CONFIG_MAGIC, u32 boot id, u16 width, u16
+ * height, u8 MADCTL, u16 x offset, u16 y offset, u16 max payload, u8 credits, u8 codings,
+ * u8 flags (little-endian, packed: CONFIG_BYTES in all).
  * The info block rj_qemu_info_t sits at the first word of SRAM (0x20000000).
  */
 #ifndef BOARD_H

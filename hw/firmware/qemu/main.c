@@ -20,12 +20,12 @@ static volatile uint32_t ring_head, ring_tail;
 static uint8_t packet[MAX_PAYLOAD_LIMIT + 7];
 static rj_device_t dev;
 
+extern uint32_t _stack_bottom, _stack_top;
+
 __attribute__((section(".rjinfo"), used))
 rj_qemu_info_t rj_info = {
     INFO_MAGIC, 1, (uint32_t)(uintptr_t)dev.counters, RJ_NCOUNTERS,
     0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0};
-
-extern uint32_t _stack_bottom, _stack_top;
 
 /* boots since power-on: kept across resets, zeroed when the magic is not there */
 #define NOINIT_MAGIC 0xB007C0DEu
@@ -98,10 +98,26 @@ static void lcd_data(void *ctx, const uint8_t *p, size_t n) {
     while (n--) rec_byte(*p++);
 }
 
+static void rec_u32(uint32_t v) {
+    for (int i = 0; i < 4; i++) rec_byte((uint8_t)(v >> (8 * i)));
+}
+
+/* bytes of the painted stack ever written since this boot */
+static uint32_t stack_high_water(void) {
+    const uint32_t *p = &_stack_bottom;
+    while (p < &_stack_top && *p == STACK_PAINT) p++;
+    return (uint32_t)((uintptr_t)&_stack_top - (uintptr_t)p);
+}
+
+/* the frame id and a snapshot of the counters (what the bridge reports for this frame) */
 static void frame_done(void *ctx, uint32_t id) {
     (void)ctx;
     rec_start('F');
-    for (int i = 0; i < 4; i++) rec_byte((uint8_t)(id >> (8 * i)));
+    rec_u32(id);
+    for (int i = 0; i < RJ_NCOUNTERS; i++) rec_u32(dev.counters[i]);
+    rec_u32(rj_info.boots);
+    rec_u32(rj_info.ring_pauses);
+    rec_u32(stack_high_water());
     while (uart_get(UART1) != ACK_BYTE) {}    /* the bridge has applied the frame */
 }
 
