@@ -6,8 +6,9 @@ device is the ARM image ``make -C hw/firmware qemu`` builds (the LPC1769's
 ``hw/firmware/qemu/``) running in ``qemu-system-arm``.  Its UART0 is the link,
 its UART1 carries the panel's SPI bytes with their D/CX level (records described
 in ``hw/firmware/qemu/board.h``), which this bridge feeds to the ST7735 model.
-Resets are QMP ``system_reset``; counters and the stack are read from guest RAM
-with QMP ``pmemsave``.  The image is ``$RASTERJIT_QEMU_FW`` unless given.
+Resets are QMP ``system_reset``; the board sends its counters with each finished
+frame, and otherwise they and the stack are read from guest RAM with QMP
+``pmemsave``.  The image is ``$RASTERJIT_QEMU_FW`` unless given.
 """
 from __future__ import annotations
 
