@@ -178,8 +178,12 @@ def _add_emulate(subparsers: Any) -> None:
     p.add_argument("--stall-prob", type=_probability, default=0.0, help="probability of a stall per received packet")
     p.add_argument("--stall-ms", type=_positive_float, default=200.0, help="length of a stall (default 200 ms)")
     p.add_argument("--seed", type=int, default=0, help="seed of the fault injection")
-    p.add_argument("--core", choices=("python", "c"), default="python",
-                   help="device core: the Python one or the C firmware core (built with make -C hw/firmware host)")
+    p.add_argument("--core", choices=("python", "c", "qemu"), default="python",
+                   help="device core: the Python one, the C firmware core (make -C hw/firmware host) or "
+                        "the ARM firmware in qemu-system-arm (make -C hw/firmware qemu)")
+    p.add_argument("--firmware", metavar="PATH", default=None,
+                   help="--core qemu: the ARM image (default $RASTERJIT_QEMU_FW); "
+                        "--core c: librjdev.so (default $RASTERJIT_CDEVICE_LIB)")
     p.set_defaults(func=emulate_command)
 
 
@@ -215,11 +219,28 @@ def _emulate_config(args: argparse.Namespace) -> None:
     args.faults = FaultConfig(corrupt=args.corrupt, drop=args.drop, reset_prob=args.reset_prob,
                               reset_after=_counts(args.reset_after), stall_prob=args.stall_prob,
                               stall_ms=args.stall_ms, seed=args.seed)
+    _check_core(args)
     if args.tcp:
         host, _, port = args.tcp.rpartition(":")
         if not host or not port.isdigit() or not 0 <= int(port) <= 65535:
             raise UsageError(f"--tcp must be HOST:PORT, e.g. 127.0.0.1:7735, got {args.tcp!r}")
         args.tcp_host, args.tcp_port = host, int(port)
+
+
+def _check_core(args: argparse.Namespace) -> None:
+    """The C library or the QEMU board and its image must be there before serving."""
+    if args.core == "c":
+        from .cdevice import library_path
+        try:
+            library_path(args.firmware)
+        except FileNotFoundError as e:
+            raise UsageError(str(e)) from None
+    elif args.core == "qemu":
+        from .qemu import QemuError, check_setup
+        try:
+            check_setup(args.firmware, args.max_payload)
+        except QemuError as e:
+            raise UsageError(str(e)) from None
 
 
 # ---------------------------------------------------------------------------
