@@ -12,25 +12,15 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .constants import BOX_CORNERS, FACE_CORNERS, FACE_NAMES, FACE_NORMALS, GROUND_NORMAL
 from .scene import Ground, Scene
 
 __all__ = [
     "CameraAngles", "camera_angles", "world_to_viewer", "to_viewer", "perspective", "to_screen",
-    "cube_vertices", "ground_corners", "FACE_NAMES", "FACE_CORNERS", "FACE_NORMALS",
+    "cube_vertices", "box_vertices", "ground_corners", "FACE_NAMES", "FACE_CORNERS", "FACE_NORMALS",
     "shadow_lambda", "shadow_point", "diffuse", "clip_polygon_near", "clip_segment_near",
     "ground_shadow_polygon", "ground_shadow_polygons", "ground_shadow_hulls", "length_unit",
 ]
-
-#: Names of a cube's faces, in the order of FACE_CORNERS / FACE_NORMALS.
-FACE_NAMES = ("top", "bottom", "+x", "-x", "+y", "-y")
-#: Corner indices (into cube_vertices) of each face, counter-clockwise seen from outside.
-FACE_CORNERS = np.array([[4, 5, 6, 7], [0, 3, 2, 1], [1, 2, 6, 5],
-                         [0, 4, 7, 3], [3, 7, 6, 2], [0, 1, 5, 4]], dtype=np.int64)
-#: Outward unit normals of the faces.
-FACE_NORMALS = np.array([[0, 0, 1], [0, 0, -1], [1, 0, 0],
-                         [-1, 0, 0], [0, 1, 0], [0, -1, 0]], dtype=np.float64)
-GROUND_NORMAL = np.array([0.0, 0.0, 1.0])
-
 
 class CameraAngles(NamedTuple):
     """rho = |E| and the sines/cosines of theta and phi (CONVENTIONS, seed eq. 2)."""
@@ -90,11 +80,14 @@ def to_screen(pp: np.ndarray, width: int, height: int, scale: float) -> np.ndarr
 
 def cube_vertices(lo, hi) -> np.ndarray:
     """The 8 vertices of the box [lo, hi]: bottom four counter-clockwise from lo, then the
-    top four above them (the seed's P_1..P_8)."""
-    x0, y0, z0 = lo
-    x1, y1, z1 = hi
-    return np.array([[x0, y0, z0], [x1, y0, z0], [x1, y1, z0], [x0, y1, z0],
-                     [x0, y0, z1], [x1, y0, z1], [x1, y1, z1], [x0, y1, z1]], dtype=np.float64)
+    top four above them (the seed's P_1..P_8): corner i takes hi where BOX_CORNERS[i] is 1."""
+    return np.where(BOX_CORNERS > 0, np.asarray(hi, dtype=np.float64), np.asarray(lo, dtype=np.float64))
+
+
+def box_vertices(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """The 8 vertices (n, 8, 3) of n boxes [lo, hi] (each (n, 3)) in the order of cube_vertices,
+    as lo + BOX_CORNERS (hi - lo): what the set-up and the shadow hulls use."""
+    return lo[:, None, :] + BOX_CORNERS[None] * (hi - lo)[:, None, :]
 
 
 def ground_corners(ground: Ground) -> np.ndarray:
@@ -303,8 +296,6 @@ _PAIR_I, _PAIR_J = np.triu_indices(8, k=1)
 _PAIR_INCIDENCE = np.zeros((28, 8), dtype=np.int64)
 _PAIR_INCIDENCE[np.arange(28), _PAIR_I] = 1
 _PAIR_INCIDENCE[np.arange(28), _PAIR_J] = 1
-_BOX_BITS = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0],
-                      [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1]], dtype=np.float64)
 
 
 def ground_shadow_polygons(lo: np.ndarray, hi: np.ndarray, Ps, square: np.ndarray) -> list[np.ndarray]:
@@ -333,7 +324,7 @@ def ground_shadow_hulls(lo: np.ndarray, hi: np.ndarray, Ps, square: np.ndarray
     cand = np.flatnonzero(hi[:, 2] > 0.0)
     fast = cand[hi[cand, 2] < zs]
     if len(fast):
-        v = lo[fast, None, :] + _BOX_BITS[None] * (hi - lo)[fast, None, :] - Ps   # (m, 8, 3)
+        v = box_vertices(lo[fast], hi[fast]) - Ps   # (m, 8, 3)
         a, b = v[:, _PAIR_I], v[:, _PAIR_J]                                       # (m, 28, 3)
         nrm = np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
                         a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
@@ -375,8 +366,8 @@ def ground_shadow_hulls(lo: np.ndarray, hi: np.ndarray, Ps, square: np.ndarray
 
 def cone_facets(v: np.ndarray) -> np.ndarray:
     """Inward normals (k, 3) of the facets of the convex cone spanned by the vectors v (8, 3):
-    the planes through two of them with all the others on one side.  None for a cone that is
-    all of space (the apex inside the box)."""
+    the planes through two of them with all the others on one side; an empty (0, 3) array
+    for a cone that is all of space (the apex inside the box)."""
     vlen = np.sqrt(np.sum(v * v, axis=1))
     nrm = np.cross(v[_PAIR_I], v[_PAIR_J])
     nl = np.sqrt(np.sum(nrm * nrm, axis=1))

@@ -36,10 +36,9 @@ import numpy as np
 from numba import njit, prange
 from numba import uint64 as U
 
+from ..constants import (BILINEAR, EXACT, FLAT, I_LIMIT, IDS, NO_SHADOWS, PERSPECTIVE,  # noqa: F401
+                         SHADOW_POLYGONS, SHADOW_RAYS)
 from ._config import CACHE, ERRORS, STRIPES, parallel_kernel
-
-#: Largest diffuse value a kernel writes (normalised units): a light on the surface itself.
-I_LIMIT = 1e30
 
 
 @njit(cache=CACHE, inline="always", error_model=ERRORS)
@@ -89,10 +88,8 @@ def col_range(xl, xr, width):
 # Pixel loops index with unsigned integers (U): Numba turns a negative signed index into one
 # from the end, a test and an add on every access that also keeps the loops from vectorising.
 
-#: Shading modes of :func:`rasterize`, :func:`shade_row` and the post-processing kernels.
-IDS, FLAT, BILINEAR, PERSPECTIVE, EXACT = 0, 1, 2, 3, 4
-#: Shadow modes of :func:`rasterize`.
-NO_SHADOWS, SHADOW_POLYGONS, SHADOW_RAYS = 0, 1, 2
+# Shading modes (IDS, FLAT, BILINEAR, PERSPECTIVE, EXACT) and shadow modes (NO_SHADOWS,
+# SHADOW_POLYGONS, SHADOW_RAYS) of :func:`rasterize`: see rasterjit.constants.
 
 
 @njit(cache=CACHE, inline="always", error_model=ERRORS)
@@ -144,7 +141,7 @@ def shade_row(mode, rs, rf, n_runs, out, yc, vx, vy, start, plane, sp, ft):
     one row, from the polygon that is visible there (the runs of :func:`row_runs`; ``out``
     is left as it was on background and in mode IDS).
 
-    ``sp`` = (vI, pscale, value, n_dot_r, eye, light, ray0, ray_u, ray_v):
+    ``sp`` (geometry.Shading) has vI, pscale, value, n_dot_r, eye, light, ray0, ray_u, ray_v:
     - FLAT: value[f], the factor at the face's centre;
     - BILINEAR, the seed's "Phase I": the per-vertex factors vI interpolated along the edges
       to the row, then along the span (vertex -> edges -> spans); PERSPECTIVE: vI holds
@@ -156,7 +153,8 @@ def shade_row(mode, rs, rf, n_runs, out, yc, vx, vy, start, plane, sp, ft):
       plane, so it comes per polygon (n_dot_r[f]): a face edge-on to the light is unlit
       exactly, not by the rounding of each pixel; 0 where the face turns away.
     The per-polygon set-up is paid once a run."""
-    vI, pscale, value, n_dot_r, eye, light, ray0, ray_u, ray_v = sp
+    vI, pscale, value, n_dot_r = sp.vI, sp.pscale, sp.value, sp.n_dot_r
+    eye, light, ray0, ray_u, ray_v = sp.eye, sp.light, sp.ray0, sp.ray_u, sp.ray_v
     half = ft(0.5)
     one = ft(1.0)
     zero = ft(0.0)
@@ -233,7 +231,7 @@ def _nearest_polygons(fr, izr, row, yc, vx, vy, start, r0, r1, plane, ft):
 def _shadow_polygons_row(fr, shr, sr, row, yc, poly_id, spoly):
     """Shadow polygons on the ground: visible ground pixels (polygon id 0) of the row inside
     one receive no direct light (shade 0) and are marked in the shadow mask."""
-    svx, svy, sstart, sr0, sr1 = spoly
+    svx, svy, sstart, sr0, sr1 = spoly.vx, spoly.vy, spoly.start, spoly.r0, spoly.r1
     W = len(fr)
     for s in range(len(sr0)):
         c0, c1 = span_cols(svx, svy, sstart, sr0, sr1, s, row, yc, W)
@@ -250,8 +248,8 @@ def _shadow_rays_row(fr, izr, shr, sr, yc, poly_id, K, sp, boxes, ft):
     (K_c shade > 0 in some channel) to the light; a pixel whose ray passes through any cube's
     interior (other than its own, which is convex) gets no direct light.  Cubes shadow the
     ground and each other."""
-    vI, pscale, value, n_dot_r, eye, light, ray0, ray_u, ray_v = sp
-    lo, hi, eps = boxes
+    eye, light, ray0, ray_u, ray_v = sp.eye, sp.light, sp.ray0, sp.ray_u, sp.ray_v
+    lo, hi, eps = boxes.lo, boxes.hi, boxes.eps
     nb = lo.shape[0]
     half = ft(0.5)
     one = ft(1.0)
@@ -350,8 +348,7 @@ def _store_surface(out, shr, rs, rf, n_runs):
 
 
 @parallel_kernel(error_model=ERRORS)
-def rasterize(face, shadow, shade, vx, vy, start, r0, r1, plane, poly_id, mode, sp,
-              shadow_mode, spoly, boxes, K, ft, workers):
+def rasterize(face, shadow, shade, polys, mode, sp, shadow_mode, spoly, boxes, K, ft, workers):
     """Visibility, diffuse shading, shadows and the frame's intensity range in one pass over
     the rows (each row's depth and shade stay in a row buffer, in cache, and never go to
     memory).
@@ -359,14 +356,18 @@ def rasterize(face, shadow, shade, vx, vy, start, r0, r1, plane, poly_id, mode, 
     Writes ``face`` (H, W): the index of the polygon visible at each pixel centre (-1:
     background), ``shadow`` (H, W): pixels in a cube's shadow, and ``shade`` (H, W): the
     diffuse factor of every surface pixel, 0 in shadow (background pixels, and every pixel
-    in mode IDS, are not written).  mode is IDS (visibility
-    only) or a shading mode of :func:`shade_row` (``sp`` its arrays); shadow_mode
-    SHADOW_POLYGONS fills the shadow polygons ``spoly`` = (vx, vy, start, r0, r1) on the
-    ground, SHADOW_RAYS casts a ray a lit pixel against the cubes ``boxes`` = (lo, hi, eps).
+    in mode IDS, are not written), from the polygons ``polys`` (geometry.Polygons: vx, vy,
+    start, r0, r1, plane, poly_id).  mode is IDS (visibility only) or a shading mode of
+    :func:`shade_row` (``sp`` its arrays, geometry.Shading); shadow_mode SHADOW_POLYGONS
+    fills the shadow polygons ``spoly`` (geometry.Outlines: vx, vy, start, r0, r1) on the
+    ground, SHADOW_RAYS casts a ray a lit pixel against the cubes ``boxes``
+    (geometry.Boxes: lo, hi, eps).
     Returns (I_min, I_max) of I_c = K[id, c] shade over every channel of every surface pixel
     (``K`` the reflectivity by id; products in precision ft); (inf, -inf) in mode IDS or
     when no surface covers a pixel centre.  Worker t of ``workers`` (one a thread) does rows
     t, t + workers, ..., so threads share the sky and the ground alike."""
+    vx, vy, start, r0, r1 = polys.vx, polys.vy, polys.start, polys.r0, polys.r1
+    plane, poly_id = polys.plane, polys.poly_id
     H, W = face.shape
     nw = max(1, workers)
     lo = np.full(nw, np.inf)

@@ -1,0 +1,483 @@
+"""The per-frame set-up, compiled: the seed's pipeline from world coordinates to the
+screen-space primitives the raster and line kernels take (llvmpipe's set-up stage).
+
+For every face it transforms by T (seed Step 1, eq. 1-b), culls back faces, clips against
+the near plane, projects (Step 2), maps to pixels, clips to the guard band and packs the
+polygons with their depth planes and diffuse values (eq. 3); it projects the shadow
+polygons on the ground and clips and projects the line segments.  Everything is float64 in
+normalised units (rasterjit.pipeline.length_unit); the host casts the packed arrays to the
+kernels' precision.  rasterjit.pipeline states the same mathematics in NumPy, and these
+functions reproduce its numbers bit for bit, roundings included:
+
+- T is applied as NumPy's matrix product does it here (OpenBLAS, fused multiply-adds): a
+  block of points as ``fma(z, r2, fma(y, r1, x r0))``, a single point (a matrix-vector
+  product) as ``fma(z, r2, fma(x, r0, y r1))`` (:func:`viewer`);
+- sums of three terms are taken left to right, as NumPy sums a short axis;
+- edge crossings come from the edge's endpoints in a canonical (lexicographic) order, so two
+  polygons sharing an edge share the clipped vertex (pipeline.clip_by_distance).
+
+Every loop is over arrays: no Python runs per face, polygon, vertex or segment.
+"""
+import math
+
+import numpy as np
+from llvmlite import ir
+from numba import njit, types
+from numba.core import cgutils
+from numba.extending import intrinsic
+
+from ..constants import BOX_CORNERS, FACE_CORNERS, FACE_NORMALS, GUARD_BAND, I_LIMIT
+from ._config import CACHE, ERRORS
+
+
+@intrinsic
+def fma(typingctx, a, b, c):
+    """a b + c with one rounding (LLVM's llvm.fma.f64)."""
+    sig = types.float64(types.float64, types.float64, types.float64)
+
+    def codegen(context, builder, signature, args):
+        fnty = ir.FunctionType(ir.DoubleType(), [ir.DoubleType()] * 3)
+        fn = cgutils.get_or_insert_function(builder.module, fnty, "llvm.fma.f64")
+        return builder.call(fn, args)
+    return sig, codegen
+
+
+@njit(cache=CACHE, inline="always", error_model=ERRORS)
+def rotate(R, x, y, z, single):
+    """R p, rounded as NumPy's ``p @ R.T`` rounds a block of points (single False) or one
+    point (single True, a matrix-vector product)."""
+    if single:
+        return (fma(z, R[0, 2], fma(x, R[0, 0], fma(y, R[0, 1], 0.0))),
+                fma(z, R[1, 2], fma(x, R[1, 0], fma(y, R[1, 1], 0.0))),
+                fma(z, R[2, 2], fma(x, R[2, 0], fma(y, R[2, 1], 0.0))))
+    return (fma(z, R[0, 2], fma(y, R[0, 1], fma(x, R[0, 0], 0.0))),
+            fma(z, R[1, 2], fma(y, R[1, 1], fma(x, R[1, 0], 0.0))),
+            fma(z, R[2, 2], fma(y, R[2, 1], fma(x, R[2, 0], 0.0))))
+
+
+@njit(cache=CACHE, inline="always", error_model=ERRORS)
+def viewer(R, t, x, y, z, single):
+    """World (normalised) -> viewer coordinates, R p + t (seed eq. 1-b; R, t: T's rotation
+    and translation), rounded as NumPy's ``p @ R.T + t`` (see rotate)."""
+    a, b, c = rotate(R, x, y, z, single)
+    return a + t[0], b + t[1], c + t[2]
+
+
+@njit(cache=CACHE, inline="always", error_model=ERRORS)
+def screen(x, y, z, D, s, W, H):
+    """Viewer (z_v > 0) -> pixel (u, v): x_p = D x_v / z_v (seed Step 2), u = W/2 + s x_p,
+    v = H/2 - s y_p.  A point at z_v ~ 1e-310 goes to +-inf (the line kernels skip it)."""
+    return (D * x / z) * s + W / 2.0, (D * y / z) * (-s) + H / 2.0
+
+
+@njit(cache=CACHE, error_model=ERRORS)
+def diffuse_factor(px, py, pz, nx, ny, nz, Ps):
+    """cos(phi)/|r|^2 with r = P_s - P (seed eq. 3, K = 1), Lambert-clamped and capped at
+    I_LIMIT, with pipeline.diffuse's roundings (r scaled by its largest component)."""
+    rx, ry, rz = Ps[0] - px, Ps[1] - py, Ps[2] - pz
+    m = max(abs(rx), max(abs(ry), abs(rz)))
+    d = m if m > 0.0 else 1.0
+    sx, sy, sz = rx / d, ry / d, rz / d
+    nr = nx * sx + ny * sy + nz * sz
+    dl = math.sqrt(sx * sx + sy * sy + sz * sz)
+    nn = math.sqrt(nx * nx + ny * ny + nz * nz)
+    g = nr / (nn * dl * dl * dl) / m / m if nr > 0.0 and m > 0.0 else 0.0
+    if math.isnan(g):
+        g = 0.0
+    return min(g, I_LIMIT)
+
+
+@njit(cache=CACHE, error_model=ERRORS)
+def _clip_step(P, A, n, d, Q, B, new):
+    """One Sutherland-Hodgman step: the part of the convex polygon P[:n] (attributes A[:n])
+    where d >= 0 into Q, B; new marks the crossings.  A crossing is computed from its edge's
+    endpoints in lexicographic order (pipeline._lerp_canonical).  Returns the count."""
+    dim = P.shape[1]
+    na = A.shape[1]
+    m = 0
+    for i in range(n):
+        j = i + 1 if i + 1 < n else 0
+        if d[i] >= 0.0:
+            for c in range(dim):
+                Q[m, c] = P[i, c]
+            for c in range(na):
+                B[m, c] = A[i, c]
+            new[m] = False
+            m += 1
+        if (d[i] >= 0.0) != (d[j] >= 0.0):
+            a, b = i, j
+            for c in range(dim):
+                if P[j, c] != P[i, c]:
+                    if P[j, c] < P[i, c]:
+                        a, b = j, i
+                    break
+            t = d[a] / (d[a] - d[b])
+            for c in range(dim):
+                Q[m, c] = P[a, c] + t * (P[b, c] - P[a, c])
+            for c in range(na):
+                B[m, c] = A[a, c] + t * (A[b, c] - A[a, c])
+            new[m] = True
+            m += 1
+    return m
+
+
+@njit(cache=CACHE, error_model=ERRORS)
+def _meets_screen(u0, v0, u1, v1, W, H):
+    return u1 > 0 and u0 < W and v1 > 0 and v0 < H
+
+
+@njit(cache=CACHE, error_model=ERRORS)
+def _bounds(uv, n):
+    u0 = u1 = uv[0, 0]
+    v0 = v1 = uv[0, 1]
+    for i in range(1, n):
+        u0 = min(u0, uv[i, 0])
+        u1 = max(u1, uv[i, 0])
+        v0 = min(v0, uv[i, 1])
+        v1 = max(v1, uv[i, 1])
+    return u0, v0, u1, v1
+
+
+@njit(cache=CACHE, error_model=ERRORS)
+def project_polygons(pv, counts, groups, va, near, D, s, W, H):
+    """Near-plane clipping, projection, the screen test and guard-band clipping of m convex
+    polygons in viewer coordinates (polygon i is pv[i, :counts[i]] with one per-vertex
+    attribute va[i, :counts[i]], linear in viewer space; na = va.shape[2] is 0 or 1).
+
+    The survivors come group by group (groups nondecreasing), and inside a group: the ones
+    cut by the near plane, then those reaching past the guard band, then the rest, each in
+    index order (the host set-up's order, which decides depth ties).  Returns (uv (nv, 2),
+    attrs (nv, 3): the attribute I, I/z_v and 1/z_v at each vertex (linear on the screen),
+    start (n + 1,), src (n,): the input polygon of each output polygon)."""
+    m = pv.shape[0]
+    kmax = pv.shape[1]
+    cap = kmax + 5                      # the near plane adds a vertex, each of 4 sides one more
+    na = va.shape[2]
+    g = GUARD_BAND * max(W, H)
+    box = (-g, -g, W + g, H + g)
+    zmin = np.empty(m)
+    uvb = np.empty((m, 4))              # screen bounds (u0, v0, u1, v1) of the unclipped ones
+    for i in range(m):
+        z = pv[i, 0, 2]
+        for k in range(1, counts[i]):
+            z = min(z, pv[i, k, 2])
+        zmin[i] = z
+        if z >= near:
+            u, v = screen(pv[i, 0, 0], pv[i, 0, 1], pv[i, 0, 2], D, s, W, H)
+            u0 = u1 = u
+            v0 = v1 = v
+            for k in range(1, counts[i]):
+                u, v = screen(pv[i, k, 0], pv[i, k, 1], pv[i, k, 2], D, s, W, H)
+                u0 = min(u0, u)
+                u1 = max(u1, u)
+                v0 = min(v0, v)
+                v1 = max(v1, v)
+            uvb[i, 0], uvb[i, 1], uvb[i, 2], uvb[i, 3] = u0, v0, u1, v1
+    out_uv = np.empty((m * cap, 2))
+    out_at = np.empty((m * cap, 3))
+    start = np.zeros(m + 1, np.int64)
+    src = np.empty(m, np.int64)
+    P = np.empty((cap, 3))
+    A = np.empty((cap, max(na, 1)))[:, :na]
+    Q = np.empty((cap, 3))
+    B = np.empty((cap, max(na, 1)))[:, :na]
+    uv = np.empty((cap, 2))
+    at = np.empty((cap, 3))
+    uv2 = np.empty((cap, 2))
+    at2 = np.empty((cap, 3))
+    d = np.empty(cap)
+    new = np.empty(cap, np.bool_)
+    n_out = 0
+    nv = 0
+    g0 = 0
+    while g0 < m:
+        g1 = g0
+        while g1 < m and groups[g1] == groups[g0]:
+            g1 += 1
+        for cls in range(3):            # 0 near-clipped, 1 wide, 2 narrow
+            for i in range(g0, g1):
+                k = counts[i]
+                if cls == 0:
+                    if not zmin[i] < near:
+                        continue
+                    for j in range(k):
+                        P[j, 0], P[j, 1], P[j, 2] = pv[i, j, 0], pv[i, j, 1], pv[i, j, 2]
+                        d[j] = pv[i, j, 2] - near
+                        for c in range(na):
+                            A[j, c] = va[i, j, c]
+                    k = _clip_step(P, A, k, d, Q, B, new)
+                    if k < 3:
+                        continue
+                    for j in range(k):
+                        if new[j]:
+                            Q[j, 2] = max(Q[j, 2], near)
+                    src_p, src_a = Q, B
+                else:
+                    if zmin[i] < near:
+                        continue
+                    wide = (uvb[i, 0] < box[0] or uvb[i, 1] < box[1] or uvb[i, 2] > box[2]
+                            or uvb[i, 3] > box[3])
+                    if wide != (cls == 1):
+                        continue
+                    if not _meets_screen(uvb[i, 0], uvb[i, 1], uvb[i, 2], uvb[i, 3], W, H):
+                        continue
+                    for j in range(k):
+                        P[j, 0], P[j, 1], P[j, 2] = pv[i, j, 0], pv[i, j, 1], pv[i, j, 2]
+                        for c in range(na):
+                            A[j, c] = va[i, j, c]
+                    src_p, src_a = P, A
+                for j in range(k):
+                    uv[j, 0], uv[j, 1] = screen(src_p[j, 0], src_p[j, 1], src_p[j, 2], D, s, W, H)
+                    I = src_a[j, 0] if na else 0.0
+                    iz = 1.0 / src_p[j, 2]
+                    at[j, 0], at[j, 1], at[j, 2] = I, I * iz, iz
+                u0, v0, u1, v1 = _bounds(uv, k)
+                if cls == 0:
+                    if not _meets_screen(u0, v0, u1, v1, W, H):
+                        continue
+                    wide = u0 < box[0] or v0 < box[1] or u1 > box[2] or v1 > box[3]
+                else:
+                    wide = cls == 1
+                if wide:
+                    for side in range(4):
+                        axis = side % 2
+                        bound = box[side]
+                        for j in range(k):
+                            d[j] = uv[j, axis] - bound if side < 2 else bound - uv[j, axis]
+                        k = _clip_step(uv, at, k, d, uv2, at2, new)
+                        for j in range(k):
+                            if new[j]:
+                                uv2[j, axis] = bound
+                            uv[j, 0], uv[j, 1] = uv2[j, 0], uv2[j, 1]
+                            at[j, 0], at[j, 1], at[j, 2] = at2[j, 0], at2[j, 1], at2[j, 2]
+                        if k == 0:
+                            break
+                    if k < 3:
+                        continue
+                    u0, v0, u1, v1 = _bounds(uv, k)
+                    if not _meets_screen(u0, v0, u1, v1, W, H):
+                        continue
+                for j in range(k):
+                    out_uv[nv + j, 0], out_uv[nv + j, 1] = uv[j, 0], uv[j, 1]
+                    out_at[nv + j, 0], out_at[nv + j, 1], out_at[nv + j, 2] = at[j, 0], at[j, 1], at[j, 2]
+                nv += k
+                src[n_out] = i
+                n_out += 1
+                start[n_out] = nv
+        g0 = g1
+    return out_uv[:nv], out_at[:nv], start[:n_out + 1], src[:n_out]
+
+
+@njit(cache=CACHE, error_model=ERRORS)
+def _rows(uv, start, H):
+    """The row range r0:r1 each polygon may cover: rows whose centres lie in [min v, max v],
+    clipped to the screen (pipeline's fill rule)."""
+    n = len(start) - 1
+    r0 = np.empty(n, np.int64)
+    r1 = np.empty(n, np.int64)
+    for f in range(n):
+        lo = hi = uv[start[f], 1]
+        for i in range(start[f] + 1, start[f + 1]):
+            lo = min(lo, uv[i, 1])
+            hi = max(hi, uv[i, 1])
+        r0[f] = int(min(max(np.ceil(lo - 0.5), 0.0), float(H)))
+        r1[f] = int(min(max(np.ceil(hi - 0.5), 0.0), float(H)))
+    return r0, r1
+
+
+@njit(cache=CACHE, error_model=ERRORS)
+def setup_outlines(pw, counts, groups, R, t, near, D, s, W, H):
+    """The shadow polygons on the ground (world polygons pw[i, :counts[i]], grouped by
+    groups) projected and clipped: (vx, vy, start, r0, r1) for the shadow fill."""
+    m, kmax = pw.shape[0], pw.shape[1]
+    pv = np.empty((m, kmax, 3))
+    for i in range(m):
+        for k in range(counts[i]):
+            pv[i, k, 0], pv[i, k, 1], pv[i, k, 2] = viewer(R, t, pw[i, k, 0], pw[i, k, 1], pw[i, k, 2], False)
+    va = np.empty((m, kmax, 0))
+    uv, at, start, src = project_polygons(pv, counts, groups, va, near, D, s, W, H)
+    r0, r1 = _rows(uv, start, H)
+    return uv[:, 0].copy(), uv[:, 1].copy(), start, r0, r1
+
+
+@njit(cache=CACHE, error_model=ERRORS)
+def setup_faces(lo, hi, K, eye, ground, Ps, shading, R, t, near, D, s, W, H, limit):
+    """The visible faces of the boxes [lo, hi] (n, 3), nearest box first, then the ground
+    quad ground (g, 4, 3), g = 0 or 1, as packed screen polygons.
+
+    Back faces (n . (E - corner) <= 0) are culled; shading 1 computes the diffuse factor at
+    every corner (bilinear, perspective), 2 at the face's centre (flat), 0 none (Ps is read
+    only when shading is not 0, and for n.r).  Polygons whose depth plane is not finite, or
+    has a coefficient of magnitude limit or more, are left out (edge-on to the eye).
+    Returns (vx, vy, start, r0, r1, plane, poly_id, refl, vI, vIz, pscale, value, n_dot_r):
+    the polygons (see rasterjit.kernels.raster), the reflectivity of each, the corner
+    factors (I, I/z_v times pscale), pscale = the z_v of each polygon's nearest vertex, the
+    centre factor and n . (P_s - corner) (exact shading)."""
+    nb = lo.shape[0]
+    ng = ground.shape[0]
+    # the boxes by distance from the eye to the box (stable: the scene's order on ties)
+    d2 = np.empty(nb)
+    for b in range(nb):
+        gx = max(max(lo[b, 0] - eye[0], 0.0), eye[0] - hi[b, 0])
+        gy = max(max(lo[b, 1] - eye[1], 0.0), eye[1] - hi[b, 1])
+        gz = max(max(lo[b, 2] - eye[2], 0.0), eye[2] - hi[b, 2])
+        d2[b] = gx * gx + gy * gy + gz * gz
+    order = np.argsort(d2, kind="mergesort")
+    cap = 6 * nb + ng
+    pw = np.empty((cap, 4, 3))
+    nrm = np.empty((cap, 3))
+    ids = np.empty(cap, np.int64)
+    verts = np.empty((8, 3))
+    m = 0
+    for b in order:
+        for c in range(8):
+            for a in range(3):
+                verts[c, a] = lo[b, a] + BOX_CORNERS[c, a] * (hi[b, a] - lo[b, a])
+        for f in range(6):
+            q = FACE_CORNERS[f, 0]
+            e = ((eye[0] - verts[q, 0]) * FACE_NORMALS[f, 0] + (eye[1] - verts[q, 1]) * FACE_NORMALS[f, 1]
+                 + (eye[2] - verts[q, 2]) * FACE_NORMALS[f, 2])
+            if not e > 0.0:
+                continue
+            for k in range(4):
+                for a in range(3):
+                    pw[m, k, a] = verts[FACE_CORNERS[f, k], a]
+            for a in range(3):
+                nrm[m, a] = FACE_NORMALS[f, a]
+            ids[m] = b + 1
+            m += 1
+    for gi in range(ng):
+        for k in range(4):
+            for a in range(3):
+                pw[m, k, a] = ground[gi, k, a]
+        nrm[m, 0], nrm[m, 1], nrm[m, 2] = 0.0, 0.0, 1.0
+        ids[m] = 0
+        m += 1
+    counts = np.full(m, 4, np.int64)
+    groups = np.zeros(m, np.int64)
+    va = np.zeros((m, 4, 1))
+    centre = np.zeros(m)
+    pv = np.empty((m, 4, 3))
+    for i in range(m):
+        for k in range(4):
+            pv[i, k, 0], pv[i, k, 1], pv[i, k, 2] = viewer(R, t, pw[i, k, 0], pw[i, k, 1], pw[i, k, 2], False)
+            if shading == 1:
+                va[i, k, 0] = diffuse_factor(pw[i, k, 0], pw[i, k, 1], pw[i, k, 2],
+                                             nrm[i, 0], nrm[i, 1], nrm[i, 2], Ps)
+        if shading == 2:
+            cx = (((pw[i, 0, 0] + pw[i, 1, 0]) + pw[i, 2, 0]) + pw[i, 3, 0]) / 4.0
+            cy = (((pw[i, 0, 1] + pw[i, 1, 1]) + pw[i, 2, 1]) + pw[i, 3, 1]) / 4.0
+            cz = (((pw[i, 0, 2] + pw[i, 1, 2]) + pw[i, 2, 2]) + pw[i, 3, 2]) / 4.0
+            centre[i] = diffuse_factor(cx, cy, cz, nrm[i, 0], nrm[i, 1], nrm[i, 2], Ps)
+    uv, at, start, src = project_polygons(pv, counts, groups, va, near, D, s, W, H)
+    n = len(src)
+    # depth planes 1/z_v = A u + B v + C through each face's first corner (T as for a
+    # single point when there is one polygon, as the host's matrix product does)
+    single = n == 1
+    sD = s * D
+    plane = np.empty((n, 3))
+    keep = np.empty(n, np.bool_)
+    kept = 0
+    for f in range(n):
+        i = src[f]
+        nvx, nvy, nvz = rotate(R, nrm[i, 0], nrm[i, 1], nrm[i, 2], single)
+        ax, ay, az = viewer(R, t, pw[i, 0, 0], pw[i, 0, 1], pw[i, 0, 2], single)
+        dv = nvx * ax + nvy * ay + nvz * az
+        sDd = sD * dv
+        plane[f, 0] = nvx / sDd
+        plane[f, 1] = -nvy / sDd
+        plane[f, 2] = (nvz - nvx * W / (2 * sD) + nvy * H / (2 * sD)) / dv
+        keep[f] = abs(plane[f, 0]) < limit and abs(plane[f, 1]) < limit and abs(plane[f, 2]) < limit
+        if keep[f]:
+            kept += 1
+    nv_kept = 0
+    for f in range(n):
+        if keep[f]:
+            nv_kept += start[f + 1] - start[f]
+    vx = np.empty(nv_kept)
+    vy = np.empty(nv_kept)
+    vI = np.empty(nv_kept)
+    vIz = np.empty(nv_kept)
+    kstart = np.zeros(kept + 1, np.int64)
+    kplane = np.empty((kept, 3))
+    poly_id = np.empty(kept, np.int64)
+    refl = np.empty((kept, 3))
+    pscale = np.empty(kept)
+    value = np.empty(kept)
+    n_dot_r = np.empty(kept)
+    o = 0
+    v = 0
+    for f in range(n):
+        if not keep[f]:
+            continue
+        i = src[f]
+        iz = at[start[f], 2]
+        for j in range(start[f] + 1, start[f + 1]):
+            iz = max(iz, at[j, 2])
+        ps = 1.0 / iz
+        for j in range(start[f], start[f + 1]):
+            vx[v], vy[v] = uv[j, 0], uv[j, 1]
+            vI[v] = at[j, 0]
+            vIz[v] = at[j, 1] * ps
+            v += 1
+        kstart[o + 1] = v
+        for a in range(3):
+            kplane[o, a] = plane[f, a]
+            refl[o, a] = K[ids[i], a]
+        poly_id[o] = ids[i]
+        pscale[o] = ps
+        value[o] = centre[i]
+        n_dot_r[o] = (nrm[i, 0] * (Ps[0] - pw[i, 0, 0]) + nrm[i, 1] * (Ps[1] - pw[i, 0, 1])
+                      + nrm[i, 2] * (Ps[2] - pw[i, 0, 2]))
+        o += 1
+    uvk = np.empty((nv_kept, 2))
+    uvk[:, 0] = vx
+    uvk[:, 1] = vy
+    r0, r1 = _rows(uvk, kstart, H)
+    return vx, vy, kstart, r0, r1, kplane, poly_id, refl, vI, vIz, pscale, value, n_dot_r
+
+
+@njit(cache=CACHE, error_model=ERRORS)
+def setup_segments(a_w, b_w, colors, R, t, near, D, s, W, H, Ps, marker, marker_color):
+    """Line segments a_w[i] -> b_w[i] (world, normalised) clipped to z_v >= near and
+    projected, then, when Ps has a row (the light) in front of the near plane, the light
+    marker: the segments ``marker`` (4, 4) (du0, dv0, du1, dv1) about the centre of the
+    light's pixel.  Returns (x0, y0, x1, y1, colors)."""
+    n = a_w.shape[0]
+    nl = Ps.shape[0]
+    x0 = np.empty(n + 4 * nl)
+    y0 = np.empty(n + 4 * nl)
+    x1 = np.empty(n + 4 * nl)
+    y1 = np.empty(n + 4 * nl)
+    col = np.empty((n + 4 * nl, 3), np.uint8)
+    m = 0
+    for i in range(n):
+        ax, ay, az = viewer(R, t, a_w[i, 0], a_w[i, 1], a_w[i, 2], False)
+        bx, by, bz = viewer(R, t, b_w[i, 0], b_w[i, 1], b_w[i, 2], False)
+        da, db = az - near, bz - near
+        if da < 0.0 and db < 0.0:
+            continue
+        if da < 0.0 or db < 0.0:    # crossing the near plane (pipeline.clip_segment_near)
+            tt = da / (da - db)
+            cx, cy, cz = ax + tt * (bx - ax), ay + tt * (by - ay), max(az + tt * (bz - az), near)
+            if da >= 0.0:
+                bx, by, bz = cx, cy, cz
+            else:
+                ax, ay, az = cx, cy, cz
+        x0[m], y0[m] = screen(ax, ay, az, D, s, W, H)
+        x1[m], y1[m] = screen(bx, by, bz, D, s, W, H)
+        for c in range(3):
+            col[m, c] = colors[i, c]
+        m += 1
+    for li in range(nl):
+        lx, ly, lz = viewer(R, t, Ps[li, 0], Ps[li, 1], Ps[li, 2], True)
+        if lz > near:
+            u, v = screen(lx, ly, lz, D, s, W, H)
+            cu, cv = np.floor(u) + 0.5, np.floor(v) + 0.5   # a pixel centre: exact diagonals
+            for k in range(marker.shape[0]):
+                x0[m], y0[m] = cu + marker[k, 0], cv + marker[k, 1]
+                x1[m], y1[m] = cu + marker[k, 2], cv + marker[k, 3]
+                for c in range(3):
+                    col[m, c] = marker_color[c]
+                m += 1
+    return x0[:m], y0[:m], x1[:m], y1[:m], col[:m]
