@@ -131,10 +131,6 @@ class Camera:
         self.t = T[:3, 3] / unit
         self.scale = float("nan")
 
-    def viewer(self, pw: np.ndarray) -> np.ndarray:
-        """World (normalised) -> viewer coordinates (seed eq. 1-b)."""
-        return pw @ self.R.T + self.t
-
     def pixel_rays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """World direction of the ray through pixel point (u, v), as ray0 + ray_u u + ray_v v,
         scaled so that the point at viewer depth z is E + z (ray0 + ray_u u + ray_v v)."""
@@ -150,13 +146,11 @@ def near_plane(scene: Scene, cam: Camera, w: World) -> float:
     nearest surface, kept within [1e-12, 1e-3] rho so the projected coordinates stay finite
     (frustum_near narrows it once the screen scale is known)."""
     rho = math.hypot(*cam.eye)
-    d = []
-    if scene.cubes:
-        gap = np.maximum(np.maximum(w.lo - cam.eye, 0.0), cam.eye - w.hi)
-        d.append(float(pl.safe_norm(gap, axis=1).min()))
+    d_min = ks.nearest_box(w.lo, w.hi, cam.eye) if scene.cubes else math.inf
     if scene.ground is not None and cam.eye[2] > 0:
-        d.append(float(cam.eye[2]))
-    d_min = min(d) if d else rho
+        d_min = min(d_min, float(cam.eye[2]))
+    if d_min == math.inf:
+        d_min = rho
     return min(max(0.5 * d_min, 1e-12 * rho), 1e-3 * rho)
 
 
@@ -169,15 +163,14 @@ def frustum_near(near: float, cam: Camera) -> float:
     return max(near / math.hypot(1.0, a, b), 1e-12 * math.hypot(*cam.eye))
 
 
-def fit_scale(points_v: np.ndarray, cam: Camera, near: float) -> float:
-    """Pixels per projection-plane unit so that the points in front of the camera fit the
-    screen (centred on the origin's projection) with a margin; 1 when nothing projects."""
-    pv = points_v[points_v[:, 2] > near]
-    if len(pv) == 0:
+def fit_scale(scene: Scene, cam: Camera, w: World, near: float) -> float:
+    """Pixels per projection-plane unit so that the scene's points in front of the camera
+    (_fit_points) fit the screen (centred on the origin's projection) with a margin; 1 when
+    nothing projects."""
+    found, ext_x, ext_y = ks.fit_extent(w.lo, w.hi, _fit_points(scene, w), cam.R, cam.t,
+                                        float(cam.D), near)
+    if not found:
         return 1.0
-    with np.errstate(over="ignore"):   # a point at z_v ~ 1e-300 projects to inf: no fit
-        pp = np.abs(pl.perspective(pv, cam.D))
-    ext_x, ext_y = float(pp[:, 0].max()), float(pp[:, 1].max())
     cand = []
     if ext_x > 0:
         cand.append(_fit_half(cam.W) / ext_x)
@@ -199,22 +192,20 @@ def _fit_half(n: int) -> float:
 
 
 def _fit_points(scene: Scene, w: World) -> np.ndarray:
-    """The world points (normalised) the automatic scale keeps on the screen: cube vertices,
-    axis ends, the light and its rays' shadow points; the ground only in an empty scene."""
+    """The world points (normalised) besides the cube vertices that the automatic scale
+    keeps on the screen: the origin, axis ends, the light and its rays' shadow points; the
+    ground only in a scene with nothing else."""
     pts = [np.zeros((1, 3))]
-    unit = w.unit
-    if scene.cubes:
-        pts.append(pl.box_vertices(w.lo, w.hi).reshape(-1, 3))
     if scene.axes is not None:
-        pts.append(np.eye(3) * scene.axes.length / unit)
+        pts.append(np.eye(3) * scene.axes.length / w.unit)
     if scene.light is not None:
         pts.append(w.Ps[None])
         if scene.rays is not None and scene.cubes:
             _, R, casts = w.top_shadow_points
             pts.append(R[casts])
-    if len(pts) == 1 and scene.ground is not None:
-        pts.append(pl.ground_corners(scene.ground) / unit)
-    return np.concatenate(pts)
+    if len(pts) == 1 and not scene.cubes and scene.ground is not None:
+        pts.append(pl.ground_corners(scene.ground) / w.unit)
+    return np.concatenate(pts) if len(pts) > 1 else pts[0]
 
 
 
@@ -258,16 +249,13 @@ class World:
 
     @functools.cached_property
     def shadow_polygons(self) -> tuple[np.ndarray, np.ndarray]:
-        """Each cube's shadow polygon on the ground square (pipeline.ground_shadow_hulls), as
-        world polygons: (pw (m, k, 3), counts (m,)), polygon i pw[i, :counts[i]], in order
-        of vertex count (then of cube); needs a light and a ground."""
-        square = pl.ground_corners(self.ground)[:, :2] / self.unit
-        pts, counts = pl.ground_shadow_hulls(self.lo, self.hi, self.Ps, square)
-        keep = np.flatnonzero(counts >= 3)
-        keep = keep[np.argsort(counts[keep], kind="stable")]
-        pw = np.zeros((len(keep), pts.shape[1], 3))
-        pw[:, :, :2] = pts[keep]
-        return _frozen(pw), _frozen(counts[keep].copy())
+        """Each cube's shadow polygon on the ground square (pipeline.ground_shadow_hulls,
+        compiled: kernels.setup.shadow_hulls), as world polygons: (pw (m, k, 3), counts (m,)),
+        polygon i pw[i, :counts[i]], in order of vertex count (then of cube); needs a light
+        and a ground."""
+        square = np.ascontiguousarray(pl.ground_corners(self.ground)[:, :2] / self.unit)
+        pw, counts = ks.shadow_hulls(self.lo, self.hi, self.Ps, square)
+        return _frozen(pw), _frozen(counts)
 
 
 def _frozen(a: np.ndarray) -> np.ndarray:
@@ -302,12 +290,17 @@ def _faces(scene: Scene, cam: Camera, near: float, w: World, shading: str, limit
     kernel with the diffuse values `shading` needs (kernels.setup.setup_faces)."""
     g = scene.ground
     ground = (pl.ground_corners(g) / w.unit)[None] if g is not None and cam.eye[2] > 0 else _NO_GROUND
+    if not scene.cubes and not len(ground):   # nothing to set up (and compile)
+        return _NO_FACES
     Ps = w.Ps
     code = 0 if Ps is None else {"bilinear": 1, "perspective": 1, "flat": 2}.get(shading, 0)
     return ks.setup_faces(w.lo, w.hi, w.K, cam.eye, ground, _NO_LIGHT if Ps is None else Ps, code,
                           cam.R, cam.t, near, float(cam.D), float(cam.scale), cam.W, cam.H, limit)
 
 
+#: setup_faces's answer for no faces.
+_NO_FACES = (_NONE, _NONE, np.zeros(1, np.int64), np.empty(0, np.int64), np.empty(0, np.int64),
+             np.empty((0, 3)), np.empty(0, np.int64), np.empty((0, 3)), _NONE, _NONE, _NONE, _NONE, _NONE)
 _EMPTY_OUTLINES = Outlines(_NONE, _NONE, np.zeros(1, np.int64), np.empty(0, np.int64), np.empty(0, np.int64))
 
 
@@ -330,34 +323,23 @@ def _shadows(scene: Scene, cam: Camera, near: float, w: World) -> Outlines | Non
 _MARKER = (np.array([[-1, 0, 1, 0], [0, -1, 0, 1], [-1, -1, 1, 1], [-1, 1, 1, -1]], dtype=np.float64)
            * np.repeat([LIGHT_MARKER, LIGHT_MARKER - 1], 2)[:, None])
 _MARKER_COLOR = np.array(LIGHT_COLOR, dtype=np.uint8)
-_NO_POINTS = np.empty((0, 3))
+_RAY_COLOR = np.array(RAY_COLOR, dtype=np.uint8)
+_NO_SEGMENTS = Segments(_NONE, _NONE, _NONE, _NONE, np.empty((0, 3), np.uint8))
 
 
 def _segments(scene: Scene, cam: Camera, near: float, w: World) -> Segments:
     """Axes (x red, y green, z blue), ray casts light -> top vertex -> shadow point (green)
     and the light marker, clipped to the near plane and projected
     (kernels.setup.setup_segments)."""
-    A, B, cols = [], [], []
-    if scene.axes is not None:
-        A.append(np.zeros((3, 3)))
-        B.append(np.eye(3) * scene.axes.length / w.unit)
-        cols.append(AXIS_COLORS)
     Ps = w.Ps
-    if scene.rays is not None and Ps is not None and scene.cubes:
-        ra, rb = w.ray_casts
-        A.append(ra)
-        B.append(rb)
-        cols.append(np.broadcast_to(np.array(RAY_COLOR, dtype=np.uint8), (len(ra), 3)))
-    if not A and Ps is None:
-        return Segments(_NONE, _NONE, _NONE, _NONE, np.empty((0, 3), np.uint8))
-    if A:
-        a, b, colors = np.concatenate(A), np.concatenate(B), np.concatenate(cols)
-    else:
-        a = b = _NO_POINTS
-        colors = np.empty((0, 3), np.uint8)
-    return Segments(*ks.setup_segments(a, b, colors, cam.R, cam.t, near, float(cam.D), float(cam.scale),
-                                       cam.W, cam.H, _NO_LIGHTS if Ps is None else Ps[None], _MARKER,
-                                       _MARKER_COLOR))
+    rays = scene.rays is not None and Ps is not None and bool(scene.cubes)
+    if scene.axes is None and Ps is None:
+        return _NO_SEGMENTS
+    axis_end = 0.0 if scene.axes is None else 1.0 * scene.axes.length / w.unit
+    ra, rb = w.ray_casts if rays else (_NO_LIGHTS, _NO_LIGHTS)
+    return Segments(*ks.setup_segments(scene.axes is not None, axis_end, AXIS_COLORS, ra, rb, _RAY_COLOR, cam.R, cam.t, near,
+                                       float(cam.D), float(cam.scale), cam.W, cam.H,
+                                       _NO_LIGHTS if Ps is None else Ps[None], _MARKER, _MARKER_COLOR))
 
 
 def setup_camera(scene: Scene, size: tuple[int, int] | None = None,
@@ -376,7 +358,7 @@ def setup_camera(scene: Scene, size: tuple[int, int] | None = None,
     elif scene.screen.scale is not None:
         cam.scale = scene.screen.scale
     else:
-        cam.scale = fit_scale(cam.viewer(_fit_points(scene, w)), cam, near)
+        cam.scale = fit_scale(scene, cam, w, near)
     return cam, w, frustum_near(near, cam)
 
 
@@ -425,8 +407,7 @@ def build(scene: Scene, shading: str = "bilinear", precision=np.float64, shadows
                            cam.eye, light, ray0, ray_u, ray_v))
     eps = 1e-9 if ft is np.float64 else 1e-4
     boxes = Boxes(*_cast(ft, w.lo.reshape(-1, 3), w.hi.reshape(-1, 3), [eps]))
-    lines = _segments(scene, cam, near, w) if with_lines else Segments(
-        _NONE, _NONE, _NONE, _NONE, np.empty((0, 3), np.uint8))
+    lines = _segments(scene, cam, near, w) if with_lines else _NO_SEGMENTS
     vxf, vyf, planef = _cast(ft, vx, vy, plane)
     return FramePlan(
         width=W, height=H, scale=cam.scale, unit=w.unit, near=near, T=cam.T_world, ft=ft,

@@ -1,9 +1,11 @@
-"""Host geometry of the seed's transformation pipeline (plain NumPy, float64).
+"""The seed's transformation pipeline, stated in plain NumPy (float64).
 
 World -> viewer (T, seed Step 1), perspective projection (Step 2), the
 virtual-to-physical screen mapping, back-face culling, near-plane clipping,
 the ray-cast shadow geometry (seed eqs. 1-5) and the diffuse value (seed
-eq. 3).  No kernels here: this module prepares finite arrays for them.
+eq. 3).  ``rasterjit info`` prints from these functions and the camera (T) is
+made with them; the per-frame set-up runs the same mathematics compiled
+(rasterjit.kernels.setup), and the tests hold it to these functions bit for bit.
 """
 from __future__ import annotations
 

@@ -24,6 +24,8 @@ ROOT = Path(__file__).resolve().parent.parent
 SHADING_STAGES = {"raster_flat", "raster_gouraud", "raster_exact"}
 SHADOW_STAGES = {"fill_shadow", "shadow_rays"}
 POST_KERNELS = {"to_levels", "resolve"}
+#: The compiled set-up (rasterjit.kernels.setup): faces, shadow outlines, segments.
+SETUP_KERNELS = {"setup_faces", "setup_outlines", "setup_segments"}
 
 #: Runs in a fresh interpreter: renders the scene given as JSON (a scene dict of the TOML
 #: schema plus render() options) and prints the compiled signatures of every kernel.
@@ -82,19 +84,20 @@ def test_every_kernel_is_a_numba_dispatcher_the_probe_sees(tmp_path):
     sig, _ = compiled(tmp_path, FULL)
     assert set(rj.kernels.__all__) <= set(sig)
     assert {"draw_lines", "draw_lines_wu", "rasterize", "to_levels", "finish", "ids_of"} <= set(sig)
+    assert SETUP_KERNELS <= set(sig)
 
 
 def test_a_lines_only_scene_compiles_only_the_line_kernel(tmp_path):
     sig, stages = compiled(tmp_path, LINES_ONLY)
-    assert used(sig) == {"draw_lines"}, sig
-    assert sig["draw_lines"] == 1
+    assert used(sig) == {"draw_lines", "setup_segments"}, sig
+    assert sig["draw_lines"] == 1 and sig["setup_segments"] == 1
     assert stages == ["draw_lines"]
 
 
 def test_a_lines_only_scene_with_wu_lines_compiles_only_wu(tmp_path):
     sig, stages = compiled(tmp_path, LINES_ONLY, lines="wu", shading="exact", precision="float32",
                            shadows="exact")
-    assert used(sig) == {"draw_lines_wu"}, sig
+    assert used(sig) == {"draw_lines_wu", "setup_segments"}, sig
     assert stages == ["draw_lines_wu"]
 
 
@@ -106,8 +109,9 @@ def test_a_scene_without_light_runs_no_shading_shadow_or_post_kernel(tmp_path):
         assert not got & POST_KERNELS, sig
         assert not set(stages) & (SHADING_STAGES | SHADOW_STAGES)
         assert "draw_lines" not in got and "draw_lines_wu" not in got
-        # only the visibility pass and at most the frame's arrays
-        assert got <= {"rasterize", "finish", "ids_of"}, sig
+        # only the faces' set-up, the visibility pass and at most the frame's arrays
+        assert "setup_faces" in got and not got & {"setup_outlines", "setup_segments"}, sig
+        assert got <= {"setup_faces", "rasterize", "finish", "ids_of"}, sig
         assert stages == ["raster_ids"]
 
 
@@ -115,7 +119,7 @@ def test_the_full_scene_compiles_what_it_uses_once(tmp_path):
     """The positive control: the demo compiles its raster, post and line kernels, one
     signature each, and nothing it does not run (the Frame's arrays are not read)."""
     sig, stages = compiled(tmp_path, FULL)
-    assert {"rasterize", "to_levels", "draw_lines"} <= used(sig)
+    assert {"rasterize", "to_levels", "draw_lines"} | SETUP_KERNELS <= used(sig)
     assert not used(sig) & {"draw_lines_wu", "resolve", "finish", "ids_of", "fill_flat"}
     assert all(n <= 1 for n in sig.values()), sig
     assert stages[:2] == ["raster_gouraud", "fill_shadow"]
@@ -193,7 +197,10 @@ def test_shadow_rays_need_no_shadow_polygons(monkeypatch, samples):
     f = rj.render(_scene(), "exact", shadows="polygon", samples=samples)
     assert "fill_shadow" in f.stages and len(projected) == (1 if samples == 1 else 2)
     g = geometry.build(_scene())
-    assert type(g.shadows) is geometry.Outlines and len(g.shadows) == 1
+    assert type(g.shadows) is geometry.Outlines and len(g.shadows.r0) == 1
+    assert g.shadow_mode == rj.kernels.SHADOW_POLYGONS
+    g = geometry.build(_scene(), shadows="exact")
+    assert len(g.shadows.r0) == 0 and g.shadow_mode == rj.kernels.SHADOW_RAYS
 
 
 def test_one_sample_a_pixel_needs_no_resolve():
@@ -205,26 +212,36 @@ def test_one_sample_a_pixel_needs_no_resolve():
 # faces: only front-facing polygons on the screen are rasterized
 
 
-def _face_of(f: geometry.Polygons, i: int, scene: rj.Scene):
-    """(axis, sign) of polygon i's outward normal and the world plane value it lies on."""
-    n = f.normal[i]
+def _face_of(g: geometry.FramePlan, i: int, scene: rj.Scene):
+    """(axis, sign) of polygon i's outward normal and the world plane value it lies on,
+    from its screen vertices taken back to the world through its depth plane and the pixel
+    rays (the point at depth z under (u, v) is E + z (ray0 + ray_u u + ray_v v))."""
+    f, sh = g.polygons, g.shading
+    s, e = f.start[i], f.start[i + 1]
+    u, v = f.vx[s:e], f.vy[s:e]
+    z = 1.0 / (f.plane[i, 0] * u + f.plane[i, 1] * v + f.plane[i, 2])
+    P = g.unit * (sh.eye + z[:, None] * (sh.ray0 + sh.ray_u * u[:, None] + sh.ray_v * v[:, None]))
+    n = np.zeros(3)
+    for j in range(1, len(P) - 1):   # the polygon's area vector: its plane's normal
+        n += np.cross(P[j] - P[0], P[j + 1] - P[0])
     axis = int(np.argmax(np.abs(n)))
-    sign = 1 if n[axis] > 0 else -1
+    level = float(np.mean(P[:, axis]))
     k = int(f.poly_id[i])
     if k == 0:
-        return axis, sign, 0.0
+        return axis, 1, 0.0
     c = scene.cubes[k - 1]
+    sign = 1 if abs(level - c.far_corner[axis]) < abs(level - c.corner[axis]) else -1
     return axis, sign, (c.far_corner if sign > 0 else c.corner)[axis]
 
 
-def assert_only_visible_faces(scene: rj.Scene, shading: str = "bilinear") -> geometry.FrameGeometry:
+def assert_only_visible_faces(scene: rj.Scene, shading: str = "bilinear") -> geometry.FramePlan:
     g = geometry.build(scene, shading)
-    f = g.faces
+    f = g.polygons
     eye = scene.camera.eye
     W, H = scene.screen.width, scene.screen.height
     seen = set()
-    for i in range(len(f)):
-        axis, sign, level = _face_of(f, i, scene)
+    for i in range(g.n_polygons):
+        axis, sign, level = _face_of(g, i, scene)
         # front-facing: the eye on the outer side of the face's plane
         assert sign * (eye[axis] - level) > 0, f"polygon {i} (id {f.poly_id[i]}) faces away"
         # on the screen: its screen bounding box overlaps the frame
@@ -239,9 +256,9 @@ def assert_only_visible_faces(scene: rj.Scene, shading: str = "bilinear") -> geo
 def test_the_demo_rasterizes_three_cube_faces_and_the_ground():
     s = rj.demo_scene()
     g = assert_only_visible_faces(s)
-    assert sorted(g.faces.poly_id.tolist()) == [0, 1, 1, 1]
+    assert sorted(g.polygons.poly_id.tolist()) == [0, 1, 1, 1]
     # the faces seen from (200, 200, 200): top, +x, +y
-    faces = {_face_of(g.faces, i, s)[:2] for i in range(len(g.faces)) if g.faces.poly_id[i] == 1}
+    faces = {_face_of(g, i, s)[:2] for i in range(g.n_polygons) if g.polygons.poly_id[i] == 1}
     assert faces == {(2, 1), (0, 1), (1, 1)}
 
 
@@ -251,7 +268,7 @@ def test_cubes_off_screen_or_behind_the_camera_are_not_rasterized():
                       rj.Cube(corner=(5000.0, -5000.0, 0.0), size=10.0),     # far off to the side
                       rj.Cube(corner=(300.0, 300.0, 300.0), size=50.0)))     # behind the camera
     g = assert_only_visible_faces(s)
-    assert set(g.faces.poly_id.tolist()) == {0, 1}
+    assert set(g.polygons.poly_id.tolist()) == {0, 1}
     # and the frame is the one without those cubes
     ref = rj.render(_scene(screen=rj.Screen(160, 128, scale=1.5)))
     np.testing.assert_array_equal(rj.render(s).rgb, ref.rgb)
@@ -259,7 +276,7 @@ def test_cubes_off_screen_or_behind_the_camera_are_not_rasterized():
 
 def test_a_ground_seen_from_below_is_not_rasterized():
     g = assert_only_visible_faces(_scene(camera=rj.Camera(eye=(100.0, -300.0, -50.0))))
-    assert 0 not in g.faces.poly_id.tolist()
+    assert 0 not in g.polygons.poly_id.tolist()
 
 
 def test_a_ground_clipped_off_the_screen_is_not_rasterized():
@@ -268,7 +285,7 @@ def test_a_ground_clipped_off_the_screen_is_not_rasterized():
     e = 7.104499948083898e-50
     g = assert_only_visible_faces(_scene(camera=rj.Camera(eye=(e, e, e)), screen=rj.Screen(64, 48)),
                                   "flat")
-    assert len(g.faces) == 0
+    assert g.n_polygons == 0
 
 
 coord = st.floats(-400, 400, allow_nan=False)
@@ -286,7 +303,7 @@ def test_random_scenes_rasterize_only_front_facing_on_screen_faces(eye, n, data,
         return  # the eye at the origin or inside a cube
     g = assert_only_visible_faces(s, shading)
     # every face known to be fully in front and wholly on the screen is there
-    present = {(int(g.faces.poly_id[i]),) + _face_of(g.faces, i, s)[:2] for i in range(len(g.faces))}
+    present = {(int(g.polygons.poly_id[i]),) + _face_of(g, i, s)[:2] for i in range(g.n_polygons)}
     R = rotation(eye)
     for k, c in enumerate(cubes, start=1):
         lo, hi = np.asarray(c.corner), np.asarray(c.far_corner)

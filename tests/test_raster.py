@@ -107,14 +107,14 @@ def test_nearer_cube_hides_the_farther_one(near_first):
 
 def test_only_front_faces_are_rasterized():
     g = geometry.build(_along_x_scene([rj.Cube(corner=(-20, -20, -20), size=40)]))
-    assert len(g.faces) == 1  # looking along -x only the +x face faces the camera
+    assert g.n_polygons == 1  # looking along -x only the +x face faces the camera
     g = geometry.build(rj.demo_scene())
-    assert len(g.faces) == 4  # top, +x, +y and the ground
+    assert g.n_polygons == 4  # top, +x, +y and the ground
 
 
 def test_faces_off_screen_are_not_rasterized():
     s = _along_x_scene([rj.Cube(corner=(-20, 5000, -20), size=40)])
-    assert len(geometry.build(s).faces) == 0
+    assert geometry.build(s).n_polygons == 0
     f = rj.render(s)
     assert (f.ids == -1).all()
 
@@ -159,7 +159,7 @@ def test_ground_crossing_the_camera_plane_is_clipped():
     # the demo camera's plane z_v = 0 passes through the corner (300, 300, 0) of a 600 ground
     s = dataclasses.replace(rj.demo_scene(), ground=rj.Ground(size=600))
     g = geometry.build(s)
-    assert np.isfinite(g.faces.vx).all() and np.isfinite(g.faces.vy).all()
+    assert np.isfinite(g.polygons.vx).all() and np.isfinite(g.polygons.vy).all()
     f = rj.render(s)
     # the ground fills the bottom of the screen (it extends past the camera)
     assert (f.ids[-1, 20:-20] == 0).all() and (f.ids[-10, 20:-20] >= 0).all()
@@ -362,17 +362,19 @@ def test_shared_world_geometry_follows_every_change_of_light_cubes_and_ground():
     assert geometry.world(dataclasses.replace(s, camera=rj.Camera(eye=(1.0, 300.0, 90.0))), 256.0) is w
     assert geometry.world(dataclasses.replace(s, light=rj.Light((0.0, 0.0, 400.0))), 256.0) is not w
     with pytest.raises(ValueError):
-        w.shadow_polygons[0][0][0, 0, 0] = 1.0     # shared arrays are read-only
+        w.shadow_polygons[0][0, 0, 0] = 1.0     # shared arrays are read-only
 
 
 def test_the_set_up_projection_is_the_seeds_bit_for_bit():
-    """geometry.Camera.screen is pipeline.to_screen(perspective(...)) (seed Step 2 and the
-    screen mapping) with the same roundings, for points of any magnitude."""
+    """The compiled set-up's screen mapping (kernels.setup.screen) is
+    pipeline.to_screen(perspective(...)) (seed Step 2 and the screen mapping) with the same
+    roundings, for points of any magnitude."""
     from rasterjit import pipeline as pl
+    from rasterjit.kernels import setup as ks
     rng = np.random.default_rng(3)
     cam, _, _ = geometry.setup_camera(rj.demo_scene().with_size(161, 127))
     pv = rng.standard_normal((500, 3)) * 10.0 ** rng.uniform(-30, 30, (500, 1))
     pv[:, 2] = np.abs(pv[:, 2]) + 1e-300
     expect = pl.to_screen(pl.perspective(pv, cam.D), cam.W, cam.H, cam.scale)
-    assert np.array_equal(cam.screen(pv), expect)
-    assert np.array_equal(cam.screen(pv.reshape(50, 10, 3)), expect.reshape(50, 10, 2))
+    got = np.array([ks.screen(x, y, z, float(cam.D), cam.scale, cam.W, cam.H) for x, y, z in pv])
+    assert np.array_equal(got, expect)

@@ -438,12 +438,16 @@ def setup_faces(lo, hi, K, eye, ground, Ps, shading, R, t, near, D, s, W, H, lim
 
 
 @njit(cache=CACHE, error_model=ERRORS)
-def setup_segments(a_w, b_w, colors, R, t, near, D, s, W, H, Ps, marker, marker_color):
-    """Line segments a_w[i] -> b_w[i] (world, normalised) clipped to z_v >= near and
-    projected, then, when Ps has a row (the light) in front of the near plane, the light
-    marker: the segments ``marker`` (4, 4) (du0, dv0, du1, dv1) about the centre of the
-    light's pixel.  Returns (x0, y0, x1, y1, colors)."""
-    n = a_w.shape[0]
+def setup_segments(axes, axis_end, axis_colors, ray_a, ray_b, ray_color, R, t, near, D, s, W, H,
+                   Ps, marker, marker_color):
+    """The line segments clipped to z_v >= near and projected: the three axes from the
+    origin to axis_end along x, y, z (when axes) in axis_colors (3, 3), then
+    the ray casts ray_a[i] -> ray_b[i] (world, normalised) in ray_color, then, when Ps has
+    a row (the light) in front of the near plane, the light marker: the segments
+    ``marker`` (4, 4) (du0, dv0, du1, dv1) about the centre of the light's pixel in
+    marker_color.  Returns (x0, y0, x1, y1, colors)."""
+    na = 3 if axes else 0
+    n = na + ray_a.shape[0]
     nl = Ps.shape[0]
     x0 = np.empty(n + 4 * nl)
     y0 = np.empty(n + 4 * nl)
@@ -452,8 +456,14 @@ def setup_segments(a_w, b_w, colors, R, t, near, D, s, W, H, Ps, marker, marker_
     col = np.empty((n + 4 * nl, 3), np.uint8)
     m = 0
     for i in range(n):
-        ax, ay, az = viewer(R, t, a_w[i, 0], a_w[i, 1], a_w[i, 2], False)
-        bx, by, bz = viewer(R, t, b_w[i, 0], b_w[i, 1], b_w[i, 2], False)
+        if i < na:
+            ax, ay, az = viewer(R, t, 0.0, 0.0, 0.0, False)
+            bx, by, bz = viewer(R, t, axis_end if i == 0 else 0.0, axis_end if i == 1 else 0.0,
+                                axis_end if i == 2 else 0.0, False)
+        else:
+            j = i - na
+            ax, ay, az = viewer(R, t, ray_a[j, 0], ray_a[j, 1], ray_a[j, 2], False)
+            bx, by, bz = viewer(R, t, ray_b[j, 0], ray_b[j, 1], ray_b[j, 2], False)
         da, db = az - near, bz - near
         if da < 0.0 and db < 0.0:
             continue
@@ -467,7 +477,7 @@ def setup_segments(a_w, b_w, colors, R, t, near, D, s, W, H, Ps, marker, marker_
         x0[m], y0[m] = screen(ax, ay, az, D, s, W, H)
         x1[m], y1[m] = screen(bx, by, bz, D, s, W, H)
         for c in range(3):
-            col[m, c] = colors[i, c]
+            col[m, c] = axis_colors[i, c] if i < na else ray_color[c]
         m += 1
     for li in range(nl):
         lx, ly, lz = viewer(R, t, Ps[li, 0], Ps[li, 1], Ps[li, 2], True)
@@ -481,3 +491,278 @@ def setup_segments(a_w, b_w, colors, R, t, near, D, s, W, H, Ps, marker, marker_
                     col[m, c] = marker_color[c]
                 m += 1
     return x0[:m], y0[:m], x1[:m], y1[:m], col[:m]
+
+
+@njit(cache=CACHE, error_model=ERRORS)
+def _pairs():
+    """The 28 pairs (i, j), i < j, of a box's 8 vertices, in numpy.triu_indices order."""
+    I = np.empty(28, np.int64)
+    J = np.empty(28, np.int64)
+    p = 0
+    for i in range(8):
+        for j in range(i + 1, 8):
+            I[p], J[p] = i, j
+            p += 1
+    return I, J
+
+
+@njit(cache=CACHE, error_model=ERRORS)
+def _cone_facets(v, I, J, nrm, facet, sign):
+    """The facets of the convex cone spanned by v (8, 3) (pipeline.cone_facets): nrm (28, 3)
+    the pairs' cross products; facet[p] whether pair p spans one, sign[p] its inward side
+    (+1: all vertices on the positive side, -1: on the negative side)."""
+    vlen = np.empty(8)
+    for k in range(8):
+        vlen[k] = math.sqrt(v[k, 0] * v[k, 0] + v[k, 1] * v[k, 1] + v[k, 2] * v[k, 2])
+    for p in range(28):
+        a, b = I[p], J[p]
+        nrm[p, 0] = v[a, 1] * v[b, 2] - v[a, 2] * v[b, 1]
+        nrm[p, 1] = v[a, 2] * v[b, 0] - v[a, 0] * v[b, 2]
+        nrm[p, 2] = v[a, 0] * v[b, 1] - v[a, 1] * v[b, 0]
+        nl = math.sqrt(nrm[p, 0] * nrm[p, 0] + nrm[p, 1] * nrm[p, 1] + nrm[p, 2] * nrm[p, 2])
+        facet[p] = False
+        sign[p] = 0
+        if not nl > 1e-12 * vlen[a] * vlen[b]:
+            continue
+        pos = True
+        neg = True
+        for k in range(8):
+            s = fma(v[k, 2], nrm[p, 2], fma(v[k, 1], nrm[p, 1], fma(v[k, 0], nrm[p, 0], 0.0)))
+            tol = 1e-12 * nl * vlen[k]
+            pos = pos and s >= -tol
+            neg = neg and s <= tol
+        if pos:
+            facet[p], sign[p] = True, 1
+        elif neg:
+            facet[p], sign[p] = True, -1
+
+
+@njit(cache=CACHE, error_model=ERRORS)
+def _general_shadow(lo, hi, Ps, square, out):
+    """pipeline.ground_shadow_polygon for a box with a vertex level with or above the light:
+    the ground square clipped by the half-planes of the light's cone of directions that
+    meet the box (an unbounded shadow clipped to the ground, never an infinite point).
+    Writes the polygon into out (cap, 2); returns its vertex count (< 3: none)."""
+    I, J = _pairs()
+    v = np.empty((8, 3))
+    for c in range(8):
+        for a in range(3):
+            v[c, a] = (hi[a] if BOX_CORNERS[c, a] > 0 else lo[a]) - Ps[a]
+    nrm = np.empty((28, 3))
+    facet = np.empty(28, np.bool_)
+    sign = np.empty(28, np.int64)
+    _cone_facets(v, I, J, nrm, facet, sign)
+    # inward normals: the positive facets, then the negative ones negated, each in pair order
+    fac = np.empty((28, 3))
+    nf = 0
+    for want in (1, -1):
+        for p in range(28):
+            if facet[p] and sign[p] == want:
+                for a in range(3):
+                    fac[nf, a] = nrm[p, a] if want > 0 else -nrm[p, a]
+                nf += 1
+    if nf >= 2:   # one facet per plane: the first of those with the same unit normal (9 decimals)
+        key = np.empty((nf, 3))
+        for f in range(nf):
+            ln = math.sqrt(fac[f, 0] * fac[f, 0] + fac[f, 1] * fac[f, 1] + fac[f, 2] * fac[f, 2])
+            for a in range(3):
+                key[f, a] = np.rint(fac[f, a] / ln * 1e9) / 1e9
+        m = 0
+        for f in range(nf):
+            dup = False
+            for g in range(m):
+                if key[g, 0] == key[f, 0] and key[g, 1] == key[f, 1] and key[g, 2] == key[f, 2]:
+                    dup = True
+                    break
+            if not dup:
+                for a in range(3):
+                    fac[m, a] = fac[f, a]
+                    key[m, a] = key[f, a]
+                m += 1
+        nf = m
+    cap = out.shape[0]
+    P = np.empty((cap, 2))
+    Q = np.empty((cap, 2))
+    A = np.empty((cap, 0))
+    B = np.empty((cap, 0))
+    d = np.empty(cap)
+    new = np.empty(cap, np.bool_)
+    k = square.shape[0]
+    for j in range(k):
+        P[j, 0], P[j, 1] = square[j, 0], square[j, 1]
+    for f in range(nf):
+        # half-plane n . (G_x - x_s, G_y - y_s, -z_s) >= 0, as n_x G_x + n_y G_y + c >= 0
+        c = -fac[f, 0] * Ps[0] - fac[f, 1] * Ps[1] - fac[f, 2] * Ps[2]
+        for j in range(k):
+            d[j] = fma(P[j, 0], fac[f, 0], fma(P[j, 1], fac[f, 1], 0.0)) + c
+        k = _clip_step(P, A, k, d, Q, B, new)
+        if k < 3:
+            return 0
+        for j in range(k):
+            P[j, 0], P[j, 1] = Q[j, 0], Q[j, 1]
+    for j in range(k):
+        out[j, 0], out[j, 1] = P[j, 0], P[j, 1]
+    return k
+
+
+@njit(cache=CACHE, error_model=ERRORS)
+def shadow_hulls(lo, hi, Ps, square):
+    """Each box's shadow on the ground square from the point light Ps
+    (pipeline.ground_shadow_hulls, with its roundings): a light strictly above a box casts
+    the convex hull of the vertices' shadow points (seed eqs. 1, 5), the vertices on the
+    cone's facets in angular order about their mean, clipped to the square (4, 2); a box
+    with a vertex level with or above the light takes the general path (_general_shadow).
+    Returns the world polygons (pw (m, k, 3), counts (m,)) of the boxes that cast one, in
+    order of vertex count, then of box."""
+    n = lo.shape[0]
+    zs = Ps[2]
+    cap = 4 + 28
+    pts = np.zeros((n, cap, 2))
+    counts = np.zeros(n, np.int64)
+    I, J = _pairs()
+    xlo = min(min(square[0, 0], square[1, 0]), min(square[2, 0], square[3, 0]))
+    xhi = max(max(square[0, 0], square[1, 0]), max(square[2, 0], square[3, 0]))
+    ylo = min(min(square[0, 1], square[1, 1]), min(square[2, 1], square[3, 1]))
+    yhi = max(max(square[0, 1], square[1, 1]), max(square[2, 1], square[3, 1]))
+    box = (xlo, ylo, xhi, yhi)
+    v = np.empty((8, 3))
+    nrm = np.empty((28, 3))
+    facet = np.empty(28, np.bool_)
+    sign = np.empty(28, np.int64)
+    G = np.empty((8, 2))
+    member = np.empty(8, np.bool_)
+    ang = np.empty(8)
+    P = np.empty((cap, 2))
+    Q = np.empty((cap, 2))
+    A = np.empty((cap, 0))
+    B = np.empty((cap, 0))
+    d = np.empty(cap)
+    new = np.empty(cap, np.bool_)
+    blo = np.empty(3)
+    for b in range(n if zs > 0.0 else 0):
+        if not hi[b, 2] > 0.0:
+            continue
+        blo[0], blo[1], blo[2] = lo[b, 0], lo[b, 1], max(lo[b, 2], 0.0)
+        if not hi[b, 2] < zs:
+            counts[b] = _general_shadow(blo, hi[b], Ps, square, pts[b])
+            continue
+        for c in range(8):
+            for a in range(3):
+                v[c, a] = blo[a] + BOX_CORNERS[c, a] * (hi[b, a] - blo[a]) - Ps[a]
+        _cone_facets(v, I, J, nrm, facet, sign)
+        for c in range(8):
+            member[c] = False
+        for p in range(28):
+            if facet[p]:
+                member[I[p]] = True
+                member[J[p]] = True
+        cnt = 0
+        cx = cy = 0.0
+        for c in range(8):
+            G[c, 0] = Ps[0] + zs * v[c, 0] / (-v[c, 2])
+            G[c, 1] = Ps[1] + zs * v[c, 1] / (-v[c, 2])
+            cx = cx + G[c, 0] * member[c] if c else G[c, 0] * member[c]
+            cy = cy + G[c, 1] * member[c] if c else G[c, 1] * member[c]
+            cnt += member[c]
+        cx /= max(cnt, 1)
+        cy /= max(cnt, 1)
+        if cnt < 3:
+            continue
+        k = 0
+        inside = True
+        for c in range(8):   # the members by angle about their mean (insertion sort)
+            if not member[c]:
+                continue
+            a = math.atan2(G[c, 1] - cy, G[c, 0] - cx)
+            j = k
+            while j > 0 and ang[j - 1] > a:
+                ang[j] = ang[j - 1]
+                P[j, 0], P[j, 1] = P[j - 1, 0], P[j - 1, 1]
+                j -= 1
+            ang[j] = a
+            P[j, 0], P[j, 1] = G[c, 0], G[c, 1]
+            k += 1
+            inside = inside and xlo <= G[c, 0] <= xhi and ylo <= G[c, 1] <= yhi
+        if not inside:   # past the ground's edge: clipped to the square
+            for side in range(4):
+                axis = side % 2
+                bound = box[side]
+                if side < 2:
+                    for j in range(k):
+                        d[j] = P[j, axis] - bound
+                else:
+                    for j in range(k):
+                        d[j] = bound - P[j, axis]
+                k = _clip_step(P, A, k, d, Q, B, new)
+                for j in range(k):
+                    if new[j]:
+                        Q[j, axis] = bound
+                    P[j, 0], P[j, 1] = Q[j, 0], Q[j, 1]
+                if k == 0:
+                    break
+        for j in range(k):
+            pts[b, j, 0], pts[b, j, 1] = P[j, 0], P[j, 1]
+        counts[b] = k
+    # the boxes that cast a shadow, by vertex count (stable), as world polygons on z = 0
+    kmax = 0
+    m = 0
+    for b in range(n):
+        if counts[b] >= 3:
+            m += 1
+            kmax = max(kmax, counts[b])
+    pw = np.zeros((m, kmax, 3))
+    out_counts = np.empty(m, np.int64)
+    o = 0
+    for k in range(3, kmax + 1):
+        for b in range(n):
+            if counts[b] == k:
+                for j in range(k):
+                    pw[o, j, 0], pw[o, j, 1] = pts[b, j, 0], pts[b, j, 1]
+                out_counts[o] = k
+                o += 1
+    return pw, out_counts
+
+
+@njit(cache=CACHE, error_model=ERRORS)
+def nearest_box(lo, hi, eye):
+    """The distance from the eye to the nearest of the boxes [lo, hi] (inf for none), each
+    distance scaled by its largest component first (pipeline.safe_norm), so tiny or huge
+    ones neither underflow nor overflow."""
+    best = np.inf
+    for b in range(lo.shape[0]):
+        gx = max(max(lo[b, 0] - eye[0], 0.0), eye[0] - hi[b, 0])
+        gy = max(max(lo[b, 1] - eye[1], 0.0), eye[1] - hi[b, 1])
+        gz = max(max(lo[b, 2] - eye[2], 0.0), eye[2] - hi[b, 2])
+        m = max(abs(gx), max(abs(gy), abs(gz)))
+        s = m if m > 0.0 else 1.0
+        x, y, z = gx / s, gy / s, gz / s
+        best = min(best, math.sqrt(x * x + y * y + z * z) * m)
+    return best
+
+
+@njit(cache=CACHE, error_model=ERRORS)
+def fit_extent(lo, hi, extra, R, t, D, near):
+    """The largest |x_p| and |y_p| (seed Step 2) of the boxes' vertices and the points extra
+    (m, 3) (world, normalised) that lie in front of the near plane; (False, 0, 0) when none
+    does.  What the automatic screen scale fits on the screen."""
+    nb = lo.shape[0]
+    single = 8 * nb + extra.shape[0] == 1
+    found = False
+    ex = ey = 0.0
+    for i in range(8 * nb + extra.shape[0]):
+        if i < 8 * nb:
+            b, c = i // 8, i % 8
+            x = lo[b, 0] + BOX_CORNERS[c, 0] * (hi[b, 0] - lo[b, 0])
+            y = lo[b, 1] + BOX_CORNERS[c, 1] * (hi[b, 1] - lo[b, 1])
+            z = lo[b, 2] + BOX_CORNERS[c, 2] * (hi[b, 2] - lo[b, 2])
+        else:
+            j = i - 8 * nb
+            x, y, z = extra[j, 0], extra[j, 1], extra[j, 2]
+        vx, vy, vz = viewer(R, t, x, y, z, single)
+        if vz > near:
+            px = abs(D * vx / vz)
+            py = abs(D * vy / vz)
+            ex = px if not found else max(ex, px)
+            ey = py if not found else max(ey, py)
+            found = True
+    return found, ex, ey
