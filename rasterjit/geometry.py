@@ -263,8 +263,32 @@ def _frozen(a: np.ndarray) -> np.ndarray:
     return a
 
 
-#: The last few scenes' worlds (a scene's parts are frozen, hashable dataclasses).
-_world = functools.lru_cache(maxsize=8)(World)
+class _Worlds:
+    """The last few scenes' worlds, by value (a scene's parts are frozen, hashable
+    dataclasses), the latest one also by identity: hashing a thousand cubes costs more than
+    the rest of a frame's set-up, and a scene re-rendered, or with a new camera, keeps its
+    cubes tuple."""
+
+    def __init__(self, size: int):
+        self._lru = functools.lru_cache(maxsize=size)(World)
+        self._last: tuple | None = None
+
+    def __call__(self, cubes: tuple[Cube, ...], light: Light | None, ground: Ground | None,
+                 unit: float) -> World:
+        last = self._last
+        if (last is not None and last[0] is cubes and last[1] is light and last[2] is ground
+                and last[3] == unit):
+            return last[4]
+        w = self._lru(cubes, light, ground, unit)
+        self._last = (cubes, light, ground, unit, w)
+        return w
+
+    def cache_clear(self) -> None:
+        self._lru.cache_clear()
+        self._last = None
+
+
+_world = _Worlds(8)
 
 
 def world(scene: Scene, unit: float) -> World:

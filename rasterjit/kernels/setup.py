@@ -42,7 +42,7 @@ def fma(typingctx, a, b, c):
     return sig, codegen
 
 
-@njit(cache=CACHE, inline="always", error_model=ERRORS)
+@njit(cache=CACHE, error_model=ERRORS)
 def rotate(R, x, y, z, single):
     """R p, rounded as NumPy's ``p @ R.T`` rounds a block of points (single False) or one
     point (single True, a matrix-vector product)."""
@@ -55,7 +55,7 @@ def rotate(R, x, y, z, single):
             fma(z, R[2, 2], fma(y, R[2, 1], fma(x, R[2, 0], 0.0))))
 
 
-@njit(cache=CACHE, inline="always", error_model=ERRORS)
+@njit(cache=CACHE, error_model=ERRORS)
 def viewer(R, t, x, y, z, single):
     """World (normalised) -> viewer coordinates, R p + t (seed eq. 1-b; R, t: T's rotation
     and translation), rounded as NumPy's ``p @ R.T + t`` (see rotate)."""
@@ -63,7 +63,7 @@ def viewer(R, t, x, y, z, single):
     return a + t[0], b + t[1], c + t[2]
 
 
-@njit(cache=CACHE, inline="always", error_model=ERRORS)
+@njit(cache=CACHE, error_model=ERRORS)
 def screen(x, y, z, D, s, W, H):
     """Viewer (z_v > 0) -> pixel (u, v): x_p = D x_v / z_v (seed Step 2), u = W/2 + s x_p,
     v = H/2 - s y_p.  A point at z_v ~ 1e-310 goes to +-inf (the line kernels skip it)."""
