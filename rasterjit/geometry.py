@@ -299,7 +299,9 @@ def world(scene: Scene, unit: float) -> World:
 
 
 def _cast(ft, *arrays) -> tuple[np.ndarray, ...]:
-    return tuple(np.ascontiguousarray(a, dtype=ft) for a in arrays)
+    """The arrays in precision ft, contiguous and writable (as the kernels are compiled for)."""
+    return tuple(np.ascontiguousarray(a, dtype=ft) if a.flags.writeable else np.array(a, dtype=ft)
+                 for a in arrays)
 
 
 _NONE = np.empty(0)
@@ -361,9 +363,10 @@ def _segments(scene: Scene, cam: Camera, near: float, w: World) -> Segments:
         return _NO_SEGMENTS
     axis_end = 0.0 if scene.axes is None else 1.0 * scene.axes.length / w.unit
     ra, rb = w.ray_casts if rays else (_NO_LIGHTS, _NO_LIGHTS)
-    return Segments(*ks.setup_segments(scene.axes is not None, axis_end, AXIS_COLORS, ra, rb, _RAY_COLOR, cam.R, cam.t, near,
-                                       float(cam.D), float(cam.scale), cam.W, cam.H,
-                                       _NO_LIGHTS if Ps is None else Ps[None], _MARKER, _MARKER_COLOR))
+    return Segments(*ks.setup_segments(scene.axes is not None, axis_end, AXIS_COLORS, ra, rb, _RAY_COLOR,
+                                       cam.R, cam.t, near, float(cam.D), float(cam.scale), cam.W,
+                                       cam.H, _NO_LIGHTS if Ps is None else Ps[None], _MARKER,
+                                       _MARKER_COLOR))
 
 
 def setup_camera(scene: Scene, size: tuple[int, int] | None = None,
@@ -430,7 +433,7 @@ def build(scene: Scene, shading: str = "bilinear", precision=np.float64, shadows
                            n_dot_r if shading == "exact" else _NONE,
                            cam.eye, light, ray0, ray_u, ray_v))
     eps = 1e-9 if ft is np.float64 else 1e-4
-    boxes = Boxes(*_cast(ft, w.lo.reshape(-1, 3), w.hi.reshape(-1, 3), [eps]))
+    boxes = Boxes(*_cast(ft, w.lo, w.hi, np.array([eps])))
     lines = _segments(scene, cam, near, w) if with_lines else _NO_SEGMENTS
     vxf, vyf, planef = _cast(ft, vx, vy, plane)
     return FramePlan(

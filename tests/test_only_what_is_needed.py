@@ -14,6 +14,7 @@ import pytest
 from helpers import rotation
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from setup_reference import reference
 
 import rasterjit as rj
 from rasterjit import geometry
@@ -212,36 +213,29 @@ def test_one_sample_a_pixel_needs_no_resolve():
 # faces: only front-facing polygons on the screen are rasterized
 
 
-def _face_of(g: geometry.FramePlan, i: int, scene: rj.Scene):
-    """(axis, sign) of polygon i's outward normal and the world plane value it lies on,
-    from its screen vertices taken back to the world through its depth plane and the pixel
-    rays (the point at depth z under (u, v) is E + z (ray0 + ray_u u + ray_v v))."""
-    f, sh = g.polygons, g.shading
-    s, e = f.start[i], f.start[i + 1]
-    u, v = f.vx[s:e], f.vy[s:e]
-    z = 1.0 / (f.plane[i, 0] * u + f.plane[i, 1] * v + f.plane[i, 2])
-    P = g.unit * (sh.eye + z[:, None] * (sh.ray0 + sh.ray_u * u[:, None] + sh.ray_v * v[:, None]))
-    n = np.zeros(3)
-    for j in range(1, len(P) - 1):   # the polygon's area vector: its plane's normal
-        n += np.cross(P[j] - P[0], P[j + 1] - P[0])
+def _face_of(f, i: int, scene: rj.Scene):
+    """(axis, sign) of polygon i's outward normal and the world plane value it lies on (f:
+    the NumPy set-up's polygons, setup_reference, which carry their normals; test_setup
+    holds the plan's polygons to them bit for bit)."""
+    n = f.normal[i]
     axis = int(np.argmax(np.abs(n)))
-    level = float(np.mean(P[:, axis]))
+    sign = 1 if n[axis] > 0 else -1
     k = int(f.poly_id[i])
     if k == 0:
-        return axis, 1, 0.0
+        return axis, sign, 0.0
     c = scene.cubes[k - 1]
-    sign = 1 if abs(level - c.far_corner[axis]) < abs(level - c.corner[axis]) else -1
     return axis, sign, (c.far_corner if sign > 0 else c.corner)[axis]
 
 
 def assert_only_visible_faces(scene: rj.Scene, shading: str = "bilinear") -> geometry.FramePlan:
     g = geometry.build(scene, shading)
-    f = g.polygons
+    f, ref = g.polygons, reference(scene, shading)[0]
+    np.testing.assert_array_equal(f.poly_id, ref.poly_id)
     eye = scene.camera.eye
     W, H = scene.screen.width, scene.screen.height
     seen = set()
     for i in range(g.n_polygons):
-        axis, sign, level = _face_of(g, i, scene)
+        axis, sign, level = _face_of(ref, i, scene)
         # front-facing: the eye on the outer side of the face's plane
         assert sign * (eye[axis] - level) > 0, f"polygon {i} (id {f.poly_id[i]}) faces away"
         # on the screen: its screen bounding box overlaps the frame
@@ -258,7 +252,8 @@ def test_the_demo_rasterizes_three_cube_faces_and_the_ground():
     g = assert_only_visible_faces(s)
     assert sorted(g.polygons.poly_id.tolist()) == [0, 1, 1, 1]
     # the faces seen from (200, 200, 200): top, +x, +y
-    faces = {_face_of(g, i, s)[:2] for i in range(g.n_polygons) if g.polygons.poly_id[i] == 1}
+    ref = reference(s)[0]
+    faces = {_face_of(ref, i, s)[:2] for i in range(g.n_polygons) if g.polygons.poly_id[i] == 1}
     assert faces == {(2, 1), (0, 1), (1, 1)}
 
 
@@ -303,7 +298,8 @@ def test_random_scenes_rasterize_only_front_facing_on_screen_faces(eye, n, data,
         return  # the eye at the origin or inside a cube
     g = assert_only_visible_faces(s, shading)
     # every face known to be fully in front and wholly on the screen is there
-    present = {(int(g.polygons.poly_id[i]),) + _face_of(g, i, s)[:2] for i in range(g.n_polygons)}
+    ref = reference(s, shading)[0]
+    present = {(int(g.polygons.poly_id[i]),) + _face_of(ref, i, s)[:2] for i in range(g.n_polygons)}
     R = rotation(eye)
     for k, c in enumerate(cubes, start=1):
         lo, hi = np.asarray(c.corner), np.asarray(c.far_corner)

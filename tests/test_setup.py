@@ -154,7 +154,8 @@ def test_the_plan_is_typed_and_in_the_kernels_precision():
             for rec in (g.polygons, g.shading, g.shadows, g.boxes):
                 for name, a in rec._asdict().items():
                     want = np.int64 if name in ("start", "r0", "r1", "poly_id") else ft
-                    assert a.dtype == want and a.flags.c_contiguous, (type(rec).__name__, name)
+                    assert a.dtype == want and a.flags.c_contiguous and a.flags.writeable, (
+                        type(rec).__name__, name)
             assert g.K.dtype == ft and g.lines.colors.dtype == np.uint8 and g.lines.x0.dtype == np.float64
             assert g.shadow_mode == (rj.kernels.SHADOW_POLYGONS if shadows == "polygon" else rj.kernels.SHADOW_RAYS)
             assert (len(g.shadows.r0) > 0) == (shadows == "polygon")
