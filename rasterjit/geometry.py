@@ -80,6 +80,19 @@ class Boxes(NamedTuple):
     eps: np.ndarray         # (1,) the ray's parameter range is (eps, 1 - eps)
 
 
+class View(NamedTuple):
+    """The camera as the compiled set-up takes it (normalised units)."""
+
+    R: np.ndarray           # (3, 3) T's rotation (seed Step 1)
+    t: np.ndarray           # (3,) T's translation
+    eye: np.ndarray         # (3,) E
+    near: float             # the near plane z_v = near
+    D: float                # focal distance (seed Step 2)
+    scale: float            # pixels per projection-plane unit
+    W: int                  # screen size in pixels
+    H: int
+
+
 class Segments(NamedTuple):
     """Screen-space line segments with their colours (float64, as the line kernels take)."""
 
@@ -311,17 +324,16 @@ _NO_LIGHT = _frozen(np.zeros(3))
 _NO_LIGHTS = _frozen(np.empty((0, 3)))
 
 
-def _faces(scene: Scene, cam: Camera, near: float, w: World, shading: str, limit: float) -> tuple:
+def _faces(scene: Scene, view: View, w: World, shading: str, limit: float) -> tuple:
     """The visible cube faces (nearest cube first) and the ground, packed for the raster
     kernel with the diffuse values `shading` needs (kernels.setup.setup_faces)."""
     g = scene.ground
-    ground = (pl.ground_corners(g) / w.unit)[None] if g is not None and cam.eye[2] > 0 else _NO_GROUND
+    ground = (pl.ground_corners(g) / w.unit)[None] if g is not None and view.eye[2] > 0 else _NO_GROUND
     if not scene.cubes and not len(ground):   # nothing to set up (and compile)
         return _NO_FACES
     Ps = w.Ps
     code = 0 if Ps is None else {"bilinear": 1, "perspective": 1, "flat": 2}.get(shading, 0)
-    return ks.setup_faces(w.lo, w.hi, w.K, cam.eye, ground, _NO_LIGHT if Ps is None else Ps, code,
-                          cam.R, cam.t, near, float(cam.D), float(cam.scale), cam.W, cam.H, limit)
+    return ks.setup_faces(w.lo, w.hi, w.K, ground, _NO_LIGHT if Ps is None else Ps, code, limit, view)
 
 
 #: setup_faces's answer for no faces.
@@ -330,17 +342,16 @@ _NO_FACES = (_NONE, _NONE, np.zeros(1, np.int64), np.empty(0, np.int64), np.empt
 _EMPTY_OUTLINES = Outlines(_NONE, _NONE, np.zeros(1, np.int64), np.empty(0, np.int64), np.empty(0, np.int64))
 
 
-def _shadows(scene: Scene, cam: Camera, near: float, w: World) -> Outlines | None:
+def _shadows(scene: Scene, view: View, w: World) -> Outlines | None:
     """Each cube's shadow polygon on the ground (pipeline.ground_shadow_polygon), projected:
     the outlines the shadow fill needs; None when there are none."""
     g, light = scene.ground, scene.light
-    if g is None or light is None or not scene.cubes or cam.eye[2] <= 0 or light.position[2] <= 0:
+    if g is None or light is None or not scene.cubes or view.eye[2] <= 0 or light.position[2] <= 0:
         return None
     pw, counts = w.shadow_polygons
     if not len(counts):
         return None
-    out = Outlines(*ks.setup_outlines(pw, counts, counts, cam.R, cam.t, near, float(cam.D),
-                                      float(cam.scale), cam.W, cam.H))
+    out = Outlines(*ks.setup_outlines(pw, counts, counts, view))
     return out if len(out.r0) else None
 
 
@@ -353,7 +364,7 @@ _RAY_COLOR = np.array(RAY_COLOR, dtype=np.uint8)
 _NO_SEGMENTS = Segments(_NONE, _NONE, _NONE, _NONE, np.empty((0, 3), np.uint8))
 
 
-def _segments(scene: Scene, cam: Camera, near: float, w: World) -> Segments:
+def _segments(scene: Scene, view: View, w: World) -> Segments:
     """Axes (x red, y green, z blue), ray casts light -> top vertex -> shadow point (green)
     and the light marker, clipped to the near plane and projected
     (kernels.setup.setup_segments)."""
@@ -364,9 +375,8 @@ def _segments(scene: Scene, cam: Camera, near: float, w: World) -> Segments:
     axis_end = 0.0 if scene.axes is None else 1.0 * scene.axes.length / w.unit
     ra, rb = w.ray_casts if rays else (_NO_LIGHTS, _NO_LIGHTS)
     return Segments(*ks.setup_segments(scene.axes is not None, axis_end, AXIS_COLORS, ra, rb, _RAY_COLOR,
-                                       cam.R, cam.t, near, float(cam.D), float(cam.scale), cam.W,
-                                       cam.H, _NO_LIGHTS if Ps is None else Ps[None], _MARKER,
-                                       _MARKER_COLOR))
+                                       _NO_LIGHTS if Ps is None else Ps[None], _MARKER, _MARKER_COLOR,
+                                       view))
 
 
 def setup_camera(scene: Scene, size: tuple[int, int] | None = None,
@@ -408,12 +418,13 @@ def build(scene: Scene, shading: str = "bilinear", precision=np.float64, shadows
     # depth-plane coefficients beyond float32's range; its image is a sliver that covers no
     # pixel centre, so it is left out rather than handed over as inf (float64: non-finite)
     limit = FLOAT32_LIMIT if ft is np.float32 else math.inf
+    view = View(cam.R, cam.t, cam.eye, near, float(cam.D), float(cam.scale), int(W), int(H))
     (vx, vy, start, r0, r1, plane, poly_id, refl, vI, vIz, pscale, value,
-     n_dot_r) = _faces(scene, cam, near, w, shading, limit)
+     n_dot_r) = _faces(scene, view, w, shading, limit)
     lit = w.Ps is not None
     mode = MODES[shading] if lit else IDS
     polygon_shadows = shadows == "polygon"
-    sh = _shadows(scene, cam, near, w) if polygon_shadows and lit and len(r0) else None
+    sh = _shadows(scene, view, w) if polygon_shadows and lit and len(r0) else None
     shadow_mode = NO_SHADOWS
     if not lit or not len(r0):
         pass
@@ -434,7 +445,7 @@ def build(scene: Scene, shading: str = "bilinear", precision=np.float64, shadows
                            cam.eye, light, ray0, ray_u, ray_v))
     eps = 1e-9 if ft is np.float64 else 1e-4
     boxes = Boxes(*_cast(ft, w.lo, w.hi, np.array([eps])))
-    lines = _segments(scene, cam, near, w) if with_lines else _NO_SEGMENTS
+    lines = _segments(scene, view, w) if with_lines else _NO_SEGMENTS
     vxf, vyf, planef = _cast(ft, vx, vy, plane)
     return FramePlan(
         width=W, height=H, scale=cam.scale, unit=w.unit, near=near, T=cam.T_world, ft=ft,

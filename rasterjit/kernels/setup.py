@@ -286,9 +286,11 @@ def _rows(uv, start, H):
 
 
 @njit(cache=CACHE, error_model=ERRORS)
-def setup_outlines(pw, counts, groups, R, t, near, D, s, W, H):
+def setup_outlines(pw, counts, groups, view):
     """The shadow polygons on the ground (world polygons pw[i, :counts[i]], grouped by
-    groups) projected and clipped: (vx, vy, start, r0, r1) for the shadow fill."""
+    groups) seen through ``view`` (geometry.View), projected and clipped: (vx, vy, start,
+    r0, r1) for the shadow fill."""
+    R, t, near, D, s, W, H = view.R, view.t, view.near, view.D, view.scale, view.W, view.H
     m, kmax = pw.shape[0], pw.shape[1]
     pv = np.empty((m, kmax, 3))
     for i in range(m):
@@ -301,9 +303,10 @@ def setup_outlines(pw, counts, groups, R, t, near, D, s, W, H):
 
 
 @njit(cache=CACHE, error_model=ERRORS)
-def setup_faces(lo, hi, K, eye, ground, Ps, shading, R, t, near, D, s, W, H, limit):
-    """The visible faces of the boxes [lo, hi] (n, 3), nearest box first, then the ground
-    quad ground (g, 4, 3), g = 0 or 1, as packed screen polygons.
+def setup_faces(lo, hi, K, ground, Ps, shading, limit, view):
+    """The visible faces of the boxes [lo, hi] (n, 3) (reflectivity K by id), nearest box
+    first, then the ground quad ground (g, 4, 3), g = 0 or 1, seen through ``view``
+    (geometry.View), as packed screen polygons.
 
     Back faces (n . (E - corner) <= 0) are culled; shading 1 computes the diffuse factor at
     every corner (bilinear, perspective), 2 at the face's centre (flat), 0 none (Ps is read
@@ -313,6 +316,8 @@ def setup_faces(lo, hi, K, eye, ground, Ps, shading, R, t, near, D, s, W, H, lim
     the polygons (see rasterjit.kernels.raster), the reflectivity of each, the corner
     factors (I, I/z_v times pscale), pscale = the z_v of each polygon's nearest vertex, the
     centre factor and n . (P_s - corner) (exact shading)."""
+    R, t, eye, near = view.R, view.t, view.eye, view.near
+    D, s, W, H = view.D, view.scale, view.W, view.H
     nb = lo.shape[0]
     ng = ground.shape[0]
     # the boxes by distance from the eye to the box (stable: the scene's order on ties)
@@ -438,14 +443,16 @@ def setup_faces(lo, hi, K, eye, ground, Ps, shading, R, t, near, D, s, W, H, lim
 
 
 @njit(cache=CACHE, error_model=ERRORS)
-def setup_segments(axes, axis_end, axis_colors, ray_a, ray_b, ray_color, R, t, near, D, s, W, H,
-                   Ps, marker, marker_color):
-    """The line segments clipped to z_v >= near and projected: the three axes from the
+def setup_segments(axes, axis_end, axis_colors, ray_a, ray_b, ray_color, Ps, marker, marker_color,
+                   view):
+    """The line segments seen through ``view`` (geometry.View), clipped to z_v >= near and
+    projected: the three axes from the
     origin to axis_end along x, y, z (when axes) in axis_colors (3, 3), then
     the ray casts ray_a[i] -> ray_b[i] (world, normalised) in ray_color, then, when Ps has
     a row (the light) in front of the near plane, the light marker: the segments
     ``marker`` (4, 4) (du0, dv0, du1, dv1) about the centre of the light's pixel in
     marker_color.  Returns (x0, y0, x1, y1, colors)."""
+    R, t, near, D, s, W, H = view.R, view.t, view.near, view.D, view.scale, view.W, view.H
     na = 3 if axes else 0
     n = na + ray_a.shape[0]
     nl = Ps.shape[0]
