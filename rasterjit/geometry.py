@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import pipeline as pl
+from .kernels import shadowgrid
 from .kernels.raster import I_LIMIT
 from .scene import Cube, Ground, Light, Scene
 
@@ -408,6 +409,16 @@ class World:
             groups.append(_frozen(pw))
         return groups
 
+    @functools.cached_property
+    def shadow_grid(self) -> tuple:
+        """The cubes' uniform grid and ground shadow map for shadow rays
+        (kernels.shadowgrid.build), built once a scene."""
+        lit, grounded = self.Ps is not None, self.ground is not None
+        square = (pl.ground_corners(self.ground)[:, :2] / self.unit if grounded else np.zeros((1, 2)))
+        box = np.array([*square.min(axis=0), *square.max(axis=0)])
+        grid = shadowgrid.build(self.lo, self.hi, self.Ps if lit else np.zeros(3), lit, box, grounded)
+        return tuple(_frozen(a) for a in grid)
+
 
 def _frozen(a: np.ndarray) -> np.ndarray:
     a.setflags(write=False)
@@ -423,6 +434,15 @@ def world(scene: Scene, unit: float) -> World:
     light and ground (an orbiting camera, a re-rendered frame): the shadow polygons on
     the ground are not recomputed while only the camera or the screen changes."""
     return _world(scene.cubes, scene.light, scene.ground, unit)
+
+
+def shadow_grid(scene: Scene, unit: float, needed: bool) -> tuple:
+    """kernels.rasterize's ``grid``: the scene's :attr:`World.shadow_grid` when shadow rays
+    are cast (`needed`), else the empty grid (nothing is built)."""
+    return world(scene, unit).shadow_grid if needed else _NO_GRID
+
+
+_NO_GRID = shadowgrid.empty()
 
 
 def _faces(scene: Scene, cam: Camera, near: float, w: World, shading: str) -> Polygons:

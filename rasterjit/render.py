@@ -271,7 +271,7 @@ def _rasterize(scene: Scene, g: geometry.FrameGeometry, shading: str, shadows: s
     vx, vy, plane = _cast(ft, f.vx, f.vy, f.plane)
     lo, hi = _kernel(kernels.rasterize, threads)(face, shadow, shade, vx, vy, f.start, f.r0, f.r1,
                                                  plane, f.poly_id, mode, sp, shadow_mode, spoly,
-                                                 boxes, K, ft, _workers(threads))
+                                                 boxes, geometry.shadow_grid(scene, g.unit, shadow_mode == kernels.SHADOW_RAYS), K, ft, _workers(threads))
     stages.append(_STAGE[shading] if lit else "raster_ids")
     if shadow_mode != kernels.NO_SHADOWS:
         stages.append("fill_shadow" if shadow_mode == kernels.SHADOW_POLYGONS else "shadow_rays")

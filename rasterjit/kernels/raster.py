@@ -37,6 +37,7 @@ from numba import njit, prange
 from numba import uint64 as U
 
 from ._config import CACHE, ERRORS, STRIPES, parallel_kernel
+from .shadowgrid import blocked
 
 #: Largest diffuse value a kernel writes (normalised units): a light on the surface itself.
 I_LIMIT = 1e30
@@ -245,19 +246,22 @@ def _shadow_polygons_row(fr, shr, sr, row, yc, poly_id, spoly):
 
 
 @njit(cache=CACHE, error_model=ERRORS)
-def _shadow_rays_row(fr, izr, shr, sr, yc, poly_id, K, sp, boxes, ft):
+def _shadow_rays_row(fr, izr, shr, sr, yc, poly_id, K, sp, boxes, grid, ft):
     """Exact shadows: a shadow ray from the surface point under every lit pixel of the row
     (K_c shade > 0 in some channel) to the light; a pixel whose ray passes through any cube's
     interior (other than its own, which is convex) gets no direct light.  Cubes shadow the
-    ground and each other."""
+    ground and each other.  Which cubes a ray is tested against comes from the scene's
+    ``grid`` (kernels.shadowgrid.build): those it can hit, so the same pixels as testing
+    every cube; a lit ground pixel under no cube's shadow casts no ray."""
     vI, pscale, value, n_dot_r, eye, light, ray0, ray_u, ray_v = sp
     lo, hi, eps = boxes
-    nb = lo.shape[0]
     half = ft(0.5)
     one = ft(1.0)
     zero = ft(0.0)
     t_min = eps[0]
     t_max = one - t_min
+    # machine epsilon of ft (float32's 1 + 1e-10 rounds to 1)
+    ulp = 1.1920928955078125e-07 if one + ft(1e-10) == one else 2.220446049250313e-16
     for col in range(len(fr)):
         f = fr[col]
         if f < 0:
@@ -272,13 +276,9 @@ def _shadow_rays_row(fr, izr, shr, sr, yc, poly_id, K, sp, boxes, ft):
         py = eye[1] + z * (ray0[1] + ray_u[1] * xc + ray_v[1] * yc)
         pz = eye[2] + z * (ray0[2] + ray_u[2] * xc + ray_v[2] * yc)
         dx, dy, dz = light[0] - px, light[1] - py, light[2] - pz
-        for k in range(nb):
-            if k + 1 == pid:
-                continue
-            if _segment_hits_box(px, py, pz, dx, dy, dz, lo, hi, k, t_min, t_max):
-                sr[col] = True
-                shr[col] = zero
-                break
+        if blocked(px, py, pz, dx, dy, dz, pid - 1, pid == 0, lo, hi, t_min, t_max, grid, ulp):
+            sr[col] = True
+            shr[col] = zero
 
 
 @njit(cache=CACHE, error_model=ERRORS)
@@ -351,7 +351,7 @@ def _store_surface(out, shr, rs, rf, n_runs):
 
 @parallel_kernel(error_model=ERRORS)
 def rasterize(face, shadow, shade, vx, vy, start, r0, r1, plane, poly_id, mode, sp,
-              shadow_mode, spoly, boxes, K, ft, workers):
+              shadow_mode, spoly, boxes, grid, K, ft, workers):
     """Visibility, diffuse shading, shadows and the frame's intensity range in one pass over
     the rows (each row's depth and shade stay in a row buffer, in cache, and never go to
     memory).
@@ -401,7 +401,7 @@ def rasterize(face, shadow, shade, vx, vy, start, r0, r1, plane, poly_id, mode, 
                 if shadow_mode == SHADOW_POLYGONS:
                     _shadow_polygons_row(fr, shr, sr, row, yc, poly_id, spoly)
                 elif shadow_mode == SHADOW_RAYS:
-                    _shadow_rays_row(fr, izr, shr, sr, yc, poly_id, K, sp, boxes, ft)
+                    _shadow_rays_row(fr, izr, shr, sr, yc, poly_id, K, sp, boxes, grid, ft)
                 a, b = _row_range(rs, rf, n_runs, shr, poly_id, K, a, b)
                 _store_surface(shade[row], shr, rs, rf, n_runs)
             copy_into(face[row], 0, fr, 0, W)
@@ -414,31 +414,6 @@ def rasterize(face, shadow, shade, vx, vy, start, r0, r1, plane, poly_id, mode, 
         a = min(a, lo[t])
         b = max(b, hi[t])
     return a, b
-
-
-@njit(cache=CACHE, inline="always", error_model=ERRORS)
-def _segment_hits_box(px, py, pz, dx, dy, dz, lo, hi, k, t_min, t_max):
-    """Slab test: does P + t d, t_min < t < t_max, pass through box k?"""
-    t0 = t_min
-    t1 = t_max
-    for a in range(3):
-        p = px if a == 0 else (py if a == 1 else pz)
-        d = dx if a == 0 else (dy if a == 1 else dz)
-        if d == 0.0:
-            if p <= lo[k, a] or p >= hi[k, a]:
-                return False
-        else:
-            ta = (lo[k, a] - p) / d
-            tb = (hi[k, a] - p) / d
-            if ta > tb:
-                ta, tb = tb, ta
-            if ta > t0:
-                t0 = ta
-            if tb < t1:
-                t1 = tb
-            if t0 >= t1:
-                return False
-    return True
 
 
 #: Pixels of the colour pattern :func:`fill_flat` copies a span from (a span is a few memcpys).
