@@ -37,10 +37,17 @@ from ._config import CACHE, ERRORS
 #: normalised units) before they are put in cells: the margin that absorbs rounding.
 PAD_REL = 1e-4
 PAD_MIN = 1e-4
-#: Grid cells per box (the usual uniform-grid density) and the most cells per axis / total.
+#: Grid cells per box (the usual uniform-grid density; at least MIN_CELLS), ground map
+#: cells per box (a 2D lookup, so cheap to make fine; at least MIN_MAP_CELLS), and the most
+#: cells per axis / in all.
 CELLS_PER_BOX = 4.0
+MIN_CELLS = 64.0
+MAP_CELLS_PER_BOX = 64.0
+MIN_MAP_CELLS = 4096.0
 MAX_RES = 256
 MAX_CELLS = 1 << 21
+#: Up to this many boxes a ray tests them all: fewer slab tests than a march's steps.
+BRUTE_MAX = 24
 
 # geo (float64) fields
 _O, _S, _I, _U = 0, 3, 6, 9          # origin, cell size, 1 / cell size, upper corner (3 each)
@@ -165,7 +172,7 @@ def build(lo, hi, light, has_light, square, has_ground):
         geo[_U + a] = bhi[a] + 2.0 * pad
         ext[a] = geo[_U + a] - geo[_O + a]
     res = np.empty(3, np.int64)
-    _resolution(ext, res, min(CELLS_PER_BOX * n, float(MAX_CELLS)))
+    _resolution(ext, res, min(max(CELLS_PER_BOX * n, MIN_CELLS), float(MAX_CELLS)))
     for a in range(3):
         dims[_NX + a] = res[a]
         geo[_S + a] = ext[a] / res[a]
@@ -229,7 +236,7 @@ def _ground_map(lo, hi, light, has_light, square, has_ground, pad, geo, dims):
         d0[0], d0[1], d1[0], d1[1] = square[0] - pad, square[1] - pad, square[2] + pad, square[3] + pad
     ext = d1 - d0
     res = np.empty(2, np.int64)
-    _resolution(ext, res, min(CELLS_PER_BOX * n, float(MAX_CELLS)))
+    _resolution(ext, res, min(max(MAP_CELLS_PER_BOX * n, MIN_MAP_CELLS), float(MAX_CELLS)))
     mx, my = res[0], res[1]
     dims[_MX], dims[_MX + 1] = mx, my
     for a in range(2):
@@ -278,73 +285,78 @@ def _test_list(px, py, pz, dx, dy, dz, own, lo, hi, t_min, t_max, ids, a, b):
     return False
 
 
+@njit(cache=CACHE, inline="always", error_model=ERRORS)
+def _dda_axis(p, d, o, size, inv, n, t0):
+    """One axis of the march's set-up: the cell of the entry point P + t0 d (clamped to
+    0..n-1), the step, the t of the next cell boundary and the t across a cell."""
+    i = int(math.floor((p + t0 * d - o) * inv))
+    i = min(max(i, 0), n - 1)
+    if d > 0.0:
+        return i, 1, (o + (i + 1) * size - p) / d, size / d
+    if d < 0.0:
+        return i, -1, (o + i * size - p) / d, -size / d
+    return i, 0, np.inf, np.inf
+
+
+@njit(cache=CACHE, inline="always", error_model=ERRORS)
+def _clip_axis(p, d, o, u, t0, t1):
+    """[t0, t1] narrowed to the t where P + t d is within [o, u] on one axis."""
+    if d == 0.0:
+        if p < o or p > u:
+            return 1.0, 0.0
+        return t0, t1
+    ta = (o - p) / d
+    tb = (u - p) / d
+    if ta > tb:
+        ta, tb = tb, ta
+    return max(t0, ta), min(t1, tb)
+
+
 @njit(cache=CACHE, error_model=ERRORS)
 def _march(px, py, pz, dx, dy, dz, own, lo, hi, t_min, t_max, grid):
     """3D-DDA (Amanatides & Woo) of P + t d, 0 <= t <= 1, through the grid (float64), testing
     the boxes of every cell it visits until one is hit."""
     geo, dims, cells, items = grid[0], grid[1], grid[2], grid[3]
-    p = (np.float64(px), np.float64(py), np.float64(pz))
-    d = (np.float64(dx), np.float64(dy), np.float64(dz))
-    # clip to the grid's bounds
-    t0 = 0.0
-    t1 = 1.0
-    for a in range(3):
-        o = geo[_O + a]
-        u = geo[_U + a]
-        if d[a] == 0.0:
-            if p[a] < o or p[a] > u:
-                return False
-        else:
-            ta = (o - p[a]) / d[a]
-            tb = (u - p[a]) / d[a]
-            if ta > tb:
-                ta, tb = tb, ta
-            t0 = max(t0, ta)
-            t1 = min(t1, tb)
+    qx, qy, qz = np.float64(px), np.float64(py), np.float64(pz)
+    ex, ey, ez = np.float64(dx), np.float64(dy), np.float64(dz)
+    t0, t1 = _clip_axis(qx, ex, geo[_O], geo[_U], 0.0, 1.0)
+    t0, t1 = _clip_axis(qy, ey, geo[_O + 1], geo[_U + 1], t0, t1)
+    t0, t1 = _clip_axis(qz, ez, geo[_O + 2], geo[_U + 2], t0, t1)
     if t0 > t1:
         return False
     nx, ny, nz = dims[0], dims[1], dims[2]
-    idx = np.empty(3, np.int64)
-    step = np.empty(3, np.int64)
-    tnext = np.empty(3)
-    tdelta = np.empty(3)
-    n_axis = (nx, ny, nz)
-    for a in range(3):
-        x = p[a] + t0 * d[a]
-        i = int(math.floor((x - geo[_O + a]) * geo[_I + a]))
-        i = min(max(i, 0), n_axis[a] - 1)
-        idx[a] = i
-        if d[a] > 0.0:
-            step[a] = 1
-            tnext[a] = (geo[_O + a] + (i + 1) * geo[_S + a] - p[a]) / d[a]
-            tdelta[a] = geo[_S + a] / d[a]
-        elif d[a] < 0.0:
-            step[a] = -1
-            tnext[a] = (geo[_O + a] + i * geo[_S + a] - p[a]) / d[a]
-            tdelta[a] = -geo[_S + a] / d[a]
-        else:
-            step[a] = 0
-            tnext[a] = np.inf
-            tdelta[a] = np.inf
+    ix, sx, tx, hx = _dda_axis(qx, ex, geo[_O], geo[_S], geo[_I], nx, t0)
+    iy, sy, ty, hy = _dda_axis(qy, ey, geo[_O + 1], geo[_S + 1], geo[_I + 1], ny, t0)
+    iz, sz, tz, hz = _dda_axis(qz, ez, geo[_O + 2], geo[_S + 2], geo[_I + 2], nz, t0)
     for _ in range(nx + ny + nz + 3):
-        c = (idx[2] * ny + idx[1]) * nx + idx[0]
+        c = (iz * ny + iy) * nx + ix
         if _test_list(px, py, pz, dx, dy, dz, own, lo, hi, t_min, t_max, items, cells[c], cells[c + 1]):
             return True
-        a = 0
-        if tnext[1] < tnext[a]:
-            a = 1
-        if tnext[2] < tnext[a]:
-            a = 2
-        if tnext[a] > t1:
-            return False
-        idx[a] += step[a]
-        if idx[a] < 0 or idx[a] >= n_axis[a]:
-            return False
-        tnext[a] += tdelta[a]
+        if tx <= ty and tx <= tz:
+            if tx > t1:
+                return False
+            ix += sx
+            if ix < 0 or ix >= nx:
+                return False
+            tx += hx
+        elif ty <= tz:
+            if ty > t1:
+                return False
+            iy += sy
+            if iy < 0 or iy >= ny:
+                return False
+            ty += hy
+        else:
+            if tz > t1:
+                return False
+            iz += sz
+            if iz < 0 or iz >= nz:
+                return False
+            tz += hz
     return False
 
 
-@njit(cache=CACHE, error_model=ERRORS)
+@njit(cache=CACHE, inline="always", error_model=ERRORS)
 def blocked(px, py, pz, dx, dy, dz, own, ground, lo, hi, t_min, t_max, grid, ulp):
     """Whether the shadow ray P + t d, t_min < t < t_max, passes through a box other than
     box ``own`` (-1: none), by the slab test in the precision of the arguments: the result
@@ -352,7 +364,7 @@ def blocked(px, py, pz, dx, dy, dz, own, ground, lo, hi, t_min, t_max, grid, ulp
     a ground pixel's point (the ground map may decide it); ``ulp``: the unit roundoff of
     the arguments' precision."""
     dims = grid[1]
-    if dims[_NB] == 0 or not ray_delta(px, py, pz, grid, ulp):
+    if dims[_NB] <= BRUTE_MAX or not ray_delta(px, py, pz, grid, ulp):
         return _test_all(px, py, pz, dx, dy, dz, own, lo, hi, t_min, t_max)
     if ground and dims[_MAP] == MAP_ON:
         geo = grid[0]

@@ -1,0 +1,261 @@
+"""Shadow rays through the cubes' grid (kernels.shadowgrid) give brute force's pixels."""
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import rasterjit as rj
+from rasterjit import geometry
+from rasterjit.kernels import shadowgrid as sg
+
+F32_ULP = float(np.finfo(np.float32).eps)
+F64_ULP = float(np.finfo(np.float64).eps)
+
+
+def _render_both(monkeypatch, scene, **kw):
+    """The frame with the grid, and with the empty grid (every ray tests every box)."""
+    fast = rj.render(scene, **kw)
+    with monkeypatch.context() as m:
+        m.setattr(geometry, "shadow_grid", lambda scene, unit, needed: geometry._NO_GRID)
+        slow = rj.render(scene, **kw)
+    return fast, slow
+
+
+def _assert_same(fast, slow, what=""):
+    for name in ("rgb", "shadow", "ids", "intensity", "depth"):
+        np.testing.assert_array_equal(getattr(fast, name), getattr(slow, name), err_msg=f"{name} {what}")
+
+
+def _grid_of_cubes(n, light=(-20.0, 110.0, 200.0), size=(160, 120), layers=1):
+    """n cubes in a square grid (in `layers` levels) over the demo ground."""
+    base = rj.demo_scene()
+    per = math.ceil(n / layers)
+    m = math.ceil(math.sqrt(per))
+    pitch = base.ground.size / m
+    side = min(100.0, 0.5 * pitch)
+    cubes = []
+    for i in range(n):
+        lvl, rest = divmod(i, per)
+        r, c = divmod(rest, m)
+        x = -base.ground.size / 2 + (c + 0.5) * pitch - side / 2
+        y = -base.ground.size / 2 + (r + 0.5) * pitch - side / 2
+        cubes.append(rj.Cube(corner=(x, y, 10.0 + 1.5 * side * lvl), size=side,
+                             reflectivity=((0.8, 0.0, 0.0), (0.0, 0.7, 0.1), (0.1, 0.2, 0.8))[i % 3]))
+    return dataclasses.replace(base, cubes=tuple(cubes), axes=None, rays=None,
+                               light=rj.Light(light), screen=rj.Screen(width=size[0], height=size[1]))
+
+
+def _stack(light):
+    cubes = tuple(rj.Cube(corner=(-150 + 110 * i, -150 + 110 * j, 10 + 70 * k), size=40.0,
+                          reflectivity=(0.2 + 0.2 * i, 0.5, 0.3 + 0.1 * k))
+                  for i in range(3) for j in range(3) for k in range(3))
+    return rj.Scene(camera=rj.Camera(eye=(400, 300, 350)), screen=rj.Screen(width=120, height=90),
+                    light=rj.Light(light), ground=rj.Ground(size=600), cubes=cubes)
+
+
+SCENES = {
+    "demo": rj.demo_scene(),
+    "stack": _stack((-100, 50, 260)),
+    "level": _stack((-300, 20, 30)),          # the light level with the boxes
+    "inside": _stack((-130, -130, 30)),       # the light inside a box
+    "below": _stack((50, 60, -80)),           # the light below the ground
+    "on_face": _stack((-150, -150, 30)),      # the light on a box's face
+    "far": _stack((-3e6, 1e6, 5e6)),          # the light far away
+    "low": _grid_of_cubes(30, light=(-400.0, -100.0, 40.0)),   # long shadows over the ground
+    "tower": _grid_of_cubes(60, layers=4),    # cubes over cubes
+}
+
+
+@pytest.mark.parametrize("precision", ["float64", "float32"])
+@pytest.mark.parametrize("name", sorted(SCENES))
+def test_grid_gives_brute_forces_frame(monkeypatch, name, precision):
+    fast, slow = _render_both(monkeypatch, SCENES[name], shading="exact", shadows="exact",
+                              precision=precision)
+    _assert_same(fast, slow, name)
+
+
+@pytest.mark.parametrize("n", [1, 2, 10, 100, 1000])
+def test_grids_of_cubes_give_brute_forces_frame(monkeypatch, n):
+    s = _grid_of_cubes(n, layers=1 if n < 100 else 3)
+    for precision in ("float64", "float32"):
+        fast, slow = _render_both(monkeypatch, s, shading="exact", shadows="exact", precision=precision)
+        _assert_same(fast, slow, f"{n} cubes {precision}")
+        assert fast.shadow.any()
+
+
+def test_benchmark_scenes_and_supersampling(monkeypatch):
+    for scene in (SCENES["demo"], SCENES["low"]):
+        for shading in ("flat", "bilinear"):
+            fast, slow = _render_both(monkeypatch, scene, shading=shading, shadows="exact", samples=4)
+            _assert_same(fast, slow, shading)
+
+
+def test_cubes_shadow_cubes():
+    """A cube right under the light shadows the top of a cube below it (exact shadows only)."""
+    s = rj.Scene(camera=rj.Camera(eye=(300, 200, 400)), screen=rj.Screen(width=120, height=90),
+                 light=rj.Light((0, 0, 300)), ground=rj.Ground(size=600),
+                 cubes=(rj.Cube(corner=(-50, -50, 0), size=(100, 100, 40)),
+                        rj.Cube(corner=(-20, -20, 150), size=40)))
+    f = rj.render(s, "exact", shadows="exact")
+    assert (f.shadow & (f.ids == 1)).any()
+    assert not (rj.render(s, "exact").shadow & (f.ids == 1)).any()
+
+
+# -- the kernel's ray test against testing every box, ray by ray
+
+
+def _random_boxes(rng, n, below=False):
+    lo = rng.uniform(-0.5, 0.4, size=(n, 3))
+    lo[:, 2] = rng.uniform(-0.2 if below else 0.0, 0.3, size=n)
+    hi = lo + rng.uniform(0.01, 0.2, size=(n, 3))
+    return lo, hi
+
+
+def _rays_at_boxes(rng, lo, hi, m):
+    """Ray origins on the ground, on box faces, edges and corners, and in the open: the
+    grazing cases where the slab test's rounding decides."""
+    n = len(lo)
+    k = rng.integers(0, n, size=m)
+    t = rng.uniform(0.0, 1.0, size=(m, 3))
+    p = lo[k] + t * (hi[k] - lo[k])
+    snap = rng.integers(0, 3, size=(m, 3))            # 0 free, 1 lo face, 2 hi face
+    p = np.where(snap == 1, lo[k], np.where(snap == 2, hi[k], p))
+    ground = rng.random(m) < 0.3
+    p[ground, 2] = 0.0
+    p[ground, :2] = rng.uniform(-0.8, 0.8, size=(ground.sum(), 2))
+    return p, ground
+
+
+@pytest.mark.parametrize("ft", [np.float64, np.float32])
+@pytest.mark.parametrize("seed", range(6))
+def test_blocked_equals_testing_every_box(seed, ft):
+    rng = np.random.default_rng(seed)
+    n = [1, 3, 20, 60, 200, 500][seed]
+    lo, hi = _random_boxes(rng, n, below=seed % 2 == 1)
+    lights = [np.array([0.1, -0.2, 0.9]), np.array([-0.9, 0.3, 0.05]),   # high, low
+              hi[0] * 0.5 + lo[0] * 0.5,                                 # inside a box
+              np.array([lo[0, 0], lo[0, 1], hi[0, 2]])]                  # on a box's corner
+    square = np.array([-0.9, -0.9, 0.9, 0.9])
+    ulp = F32_ULP if ft is np.float32 else F64_ULP
+    eps = 1e-9 if ft is np.float64 else 1e-4
+    lo_f, hi_f = lo.astype(ft), hi.astype(ft)
+    for L in lights:
+        grid = sg.build(lo, hi, L, True, square, True)
+        p, ground = _rays_at_boxes(rng, lo, hi, 400)
+        p = p.astype(ft)
+        Lf = L.astype(ft)
+        hits = decided = 0
+        for i in range(len(p)):
+            px, py, pz = p[i]
+            dx, dy, dz = Lf[0] - px, Lf[1] - py, Lf[2] - pz
+            own = int(rng.integers(-1, n))
+            args = (px, py, pz, dx, dy, dz, own)
+            want = sg._test_all(*args, lo_f, hi_f, ft(eps), ft(1) - ft(eps))
+            got = sg.blocked(*args, bool(ground[i]), lo_f, hi_f, ft(eps), ft(1) - ft(eps), grid, ulp)
+            assert got == want, (seed, L, p[i], own)
+            hits += want
+        assert hits > 0
+
+
+def test_ground_points_under_no_shadow_are_lit_and_decided_without_a_march():
+    """The ground map's claim, point by point: a ground point outside every (grown) box's
+    shadow rectangle is lit by testing every box; and the map does decide such points."""
+    rng = np.random.default_rng(11)
+    lo, hi = _random_boxes(rng, 40)
+    L = np.array([0.2, -0.1, 0.8])
+    grid = sg.build(lo, hi, L, True, np.array([-1.0, -1.0, 1.0, 1.0]), True)
+    geo, dims, gcells, gitems = grid[0], grid[1], grid[4], grid[5]
+    assert dims[sg._MAP] == sg.MAP_ON
+    empty_cells = 0
+    for _ in range(3000):
+        x, y = rng.uniform(-1, 1, size=2)
+        d = L - np.array([x, y, 0.0])
+        shadowed = sg._test_all(x, y, 0.0, d[0], d[1], d[2], -1, lo, hi, 1e-9, 1 - 1e-9)
+        in_union = geo[sg._MA] <= x <= geo[sg._MB] and geo[sg._MA + 1] <= y <= geo[sg._MB + 1]
+        if not in_union:
+            assert not shadowed
+            empty_cells += 1
+            continue
+        mx, my = dims[sg._MX], dims[sg._MX + 1]
+        i = min(max(int(math.floor((x - geo[sg._MO]) * geo[sg._MI])), 0), mx - 1)
+        j = min(max(int(math.floor((y - geo[sg._MO + 1]) * geo[sg._MI + 1])), 0), my - 1)
+        listed = set(gitems[gcells[j * mx + i]:gcells[j * mx + i + 1]].tolist())
+        if not listed:
+            empty_cells += 1
+        # every box the ray passes through is listed in its cell
+        for k in range(len(lo)):
+            if sg._test_list(x, y, 0.0, d[0], d[1], d[2], -1, lo, hi, 1e-9, 1 - 1e-9,
+                             np.array([k]), 0, 1):
+                assert k in listed
+    assert empty_cells > 300
+
+
+def test_ground_map_is_off_when_a_box_reaches_the_light():
+    lo = np.array([[0.0, 0.0, 0.0], [0.3, 0.3, 0.0]])
+    hi = np.array([[0.1, 0.1, 0.1], [0.4, 0.4, 0.5]])
+    square = np.array([-1.0, -1.0, 1.0, 1.0])
+    assert sg.build(lo, hi, np.array([0.0, 0.0, 0.45]), True, square, True)[1][sg._MAP] == sg.MAP_OFF
+    assert sg.build(lo, hi, np.array([0.0, 0.0, 0.9]), True, square, True)[1][sg._MAP] == sg.MAP_ON
+    assert sg.build(lo, hi, np.array([0.0, 0.0, -0.9]), True, square, True)[1][sg._MAP] == sg.MAP_OFF
+    assert sg.build(lo, hi, np.array([0.0, 0.0, 0.9]), True, square, False)[1][sg._MAP] == sg.MAP_OFF
+
+
+def test_every_box_is_in_every_cell_its_grown_bounds_meet():
+    rng = np.random.default_rng(5)
+    lo, hi = _random_boxes(rng, 150, below=True)
+    geo, dims, cells, items = sg.build(lo, hi, np.zeros(3), False, np.zeros(4), False)[:4]
+    nx, ny, nz = dims[:3]
+    assert nx * ny * nz > 1
+    pad = geo[sg._PAD]
+    for c in range(nx * ny * nz):
+        i, j, k = c % nx, (c // nx) % ny, c // (nx * ny)
+        c0 = geo[0:3] + np.array([i, j, k]) * geo[3:6]
+        c1 = c0 + geo[3:6]
+        meets = np.all((lo - pad <= c1) & (hi + pad >= c0), axis=1)
+        assert set(items[cells[c]:cells[c + 1]].tolist()) == set(np.flatnonzero(meets).tolist())
+
+
+def test_march_visits_few_cells_per_ray():
+    """The grid's point: a ray through a 1000-box scene tests a few boxes, not 1000."""
+    lo, hi = _grid_of_cubes_arrays(1000)
+    grid = sg.build(lo, hi, np.zeros(3), False, np.zeros(4), False)
+    dims, cells = grid[1], grid[2]
+    assert dims[0] * dims[1] * dims[2] >= 1000
+    counts = np.diff(cells)
+    assert counts.max() <= 8
+
+
+def _grid_of_cubes_arrays(n):
+    m = math.ceil(n ** (1 / 3))
+    idx = np.array([(i, j, k) for i in range(m) for j in range(m) for k in range(m)][:n], float)
+    lo = -0.5 + idx / m
+    return lo, lo + 0.5 / m
+
+
+@st.composite
+def random_scene(draw):
+    n = draw(st.integers(1, 12))
+    cubes = []
+    for i in range(n):
+        corner = tuple(draw(st.floats(-200, 200, allow_nan=False)) for _ in range(2)) + \
+            (draw(st.floats(-50, 150)),)
+        size = tuple(draw(st.floats(5, 120)) for _ in range(3))
+        cubes.append(rj.Cube(corner=corner, size=size, reflectivity=(0.7, 0.5, 0.3)))
+    light = (draw(st.floats(-400, 400)), draw(st.floats(-400, 400)), draw(st.floats(-100, 400)))
+    eye = (draw(st.floats(300, 600)), draw(st.floats(-600, 600)), draw(st.floats(150, 600)))
+    return rj.Scene(camera=rj.Camera(eye=eye), screen=rj.Screen(width=64, height=48),
+                    light=rj.Light(light), ground=rj.Ground(size=800.0), cubes=tuple(cubes))
+
+
+@settings(max_examples=40, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@given(s=random_scene(), precision=st.sampled_from(["float64", "float32"]))
+def test_random_scenes_give_brute_forces_frame(monkeypatch, s, precision):
+    try:
+        fast, slow = _render_both(monkeypatch, s, shading="exact", shadows="exact", precision=precision)
+    except rj.SceneError:   # a camera inside a cube
+        return
+    _assert_same(fast, slow)
