@@ -62,7 +62,7 @@ class _Pass:
 
     def ids(self) -> np.ndarray:
         ids = buffers.empty(self.face.shape, np.int32)
-        _kernel(kernels.ids_of, self.threads)(self.face, self.poly_id, ids)
+        _kernel(kernels.ids_of, self.threads)(self.face, self.poly_id, ids, _workers(self.threads))
         return ids
 
 
@@ -152,12 +152,12 @@ def render(scene: Scene, shading: str = "bilinear", *, precision: str = "float64
             fine = _rasterize(scene, gs, shading, shadows, K, ft, n_threads, stages)
             fine_rgb = buffers.empty((n * H, n * W, 3), np.uint8)
             i_range = _post(scene, gs, fine, fine_rgb, K, ft, n_threads, stages)
-            _kernel(kernels.resolve, n_threads)(fine_rgb, n, rgb)
+            _kernel(kernels.resolve, n_threads)(fine_rgb, n, rgb, _workers(n_threads))
             stages.append("resolve")
         if len(g.lines):
             ln = g.lines
             draw = _kernel(kernels.draw_lines_wu if lines == "wu" else kernels.draw_lines, n_threads)
-            draw(rgb, ln.x0, ln.y0, ln.x1, ln.y1, ln.colors)
+            draw(rgb, ln.x0, ln.y0, ln.x1, ln.y1, ln.colors, _workers(n_threads))
             stages.append("draw_lines_wu" if lines == "wu" else "draw_lines")
     return Frame(rgb=rgb, shadow=centre.shadow, scale=g.scale, intensity_range=i_range,
                  shading=shading, stages=tuple(dict.fromkeys(stages)), make_ids=centre.ids,
@@ -172,8 +172,8 @@ def _kernel(kernel, threads: int | None = None):
 
 
 def _workers(threads: int) -> int:
-    """How many row sets the raster and levels kernels deal the rows into: one a thread
-    (worker t has rows t, t + workers, ... and its own row buffers)."""
+    """How many row sets every parallel kernel deals the rows into: one a thread (worker t
+    has rows t, t + workers, ... and its own row buffers; kernels._config.WORKERS)."""
     return threads
 
 
@@ -184,7 +184,7 @@ def _float_arrays(p: _Pass, K: np.ndarray, unit: float) -> tuple[np.ndarray, np.
     depth = buffers.empty((H, W), np.float64)
     _kernel(kernels.finish, p.threads)(p.face, p.shade, p.polygons[3], p.poly_id,
                                        p.mode != kernels.IDS, K, 1.0 / unit ** 2, unit, intensity,
-                                       depth, K.dtype.type)
+                                       depth, K.dtype.type, _workers(p.threads))
     return intensity, depth
 
 

@@ -122,9 +122,9 @@ def test_a_thousand_far_lines_finish_quickly():
 
 
 def test_many_overlapping_segments_draw_as_one_call_per_segment_in_order():
-    """The kernels share rows among threads in bands; every pixel must still end as if the
-    segments were drawn one after the other (later over earlier, Wu blends in order),
-    for any thread count, including segments that cross band edges and leave the screen."""
+    """The kernels deal rows to workers (t, t + workers, ...); every pixel must still end as
+    if the segments were drawn one after the other (later over earlier, Wu blends in order),
+    for any thread and worker count, including segments that leave the screen."""
     import numba
 
     from rasterjit.kernels import draw_lines_wu
@@ -145,6 +145,15 @@ def test_many_overlapping_segments_draw_as_one_call_per_segment_in_order():
                 img = np.full((H, W, 3), 40, np.uint8)
                 kernel(img, x[:, 0].copy(), y[:, 0].copy(), x[:, 1].copy(), y[:, 1].copy(), colors)
                 assert np.array_equal(img, one_by_one), (kernel.__name__, threads)
+                for workers in (1, 2, 3, 7, 60, 61, 200):
+                    img = np.full((H, W, 3), 40, np.uint8)
+                    kernel(img, x[:, 0].copy(), y[:, 0].copy(), x[:, 1].copy(), y[:, 1].copy(),
+                           colors, workers)
+                    assert np.array_equal(img, one_by_one), (kernel.__name__, threads, workers)
+                    img = np.full((H, W, 3), 40, np.uint8)
+                    kernel.serial(img, x[:, 0].copy(), y[:, 0].copy(), x[:, 1].copy(),
+                                  y[:, 1].copy(), colors, workers)
+                    assert np.array_equal(img, one_by_one), (kernel.__name__, "serial", workers)
         finally:
             numba.set_num_threads(before)
 

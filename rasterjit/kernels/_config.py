@@ -12,10 +12,14 @@ BOUNDSCHECK = bool(config.BOUNDSCHECK)
 PARALLEL = not BOUNDSCHECK
 CACHE = not BOUNDSCHECK
 
-#: Rows are dealt to the parallel loop in this many interleaved stripes (stripe t has rows
-#: t, t + STRIPES, ...), so threads share the sky and the ground alike whatever the
-#: picture (a static split into top and bottom halves leaves one thread idle).
-STRIPES = 64
+#: How every parallel kernel shares rows between threads: the rows are dealt into `workers`
+#: interleaved row sets, worker t (one a thread, its prange index) having rows t, t + workers,
+#: t + 2 workers, ..., so threads share the sky and the ground alike whatever the picture (a
+#: split into top and bottom halves leaves one thread idle).  Each pixel belongs to one
+#: worker, and a worker handles its pixels in the serial order, so the picture is the same
+#: for any count.  render() passes the frame's thread count; a caller that gives none gets
+#: WORKERS row sets, which any number of threads share.
+WORKERS = 64
 #: Floating-point division follows IEEE 754 (Numba's error_model="numpy"): the host layer
 #: hands the kernels no zero divisor, and Python's model tests every divisor for zero, a
 #: branch that keeps the pixel loops from being vectorised.
@@ -39,3 +43,9 @@ def parallel_kernel(**flags):
         kernel.serial = njit(cache=CACHE, **flags)(twin)
         return kernel
     return wrap
+
+
+@njit(cache=CACHE, inline="always")
+def first_row(r0: int, t: int, workers: int) -> int:
+    """The first row at or after r0 >= 0 of worker t of `workers` (see WORKERS)."""
+    return r0 + (t - r0) % workers

@@ -6,9 +6,10 @@ minor coordinate rounded from the exact line (the pixels integer Bresenham picks
 endpoints).  ``draw_lines_wu``: Xiaolin Wu's anti-aliased line: at every major-axis pixel
 the two pixels straddling the exact line share its coverage, blended over the image.
 
-The kernels run rows in parallel: the screen is cut into bands of rows, a thread draws
-only the pixels of its bands, and every pixel sees its segments in the serial order, so
-the picture is the same for any number of threads.
+The kernels run rows in parallel: the rows are dealt to workers as in every kernel
+(kernels._config.WORKERS: worker t has rows t, t + workers, ...), a worker draws only the
+pixels of its rows, and every pixel sees its segments in the serial order, so the picture
+is the same for any number of workers.
 
 Each segment is first clipped analytically to the screen (in floating point, before any
 conversion to an index), so endpoints at +-1e12 cost only the pixels on the screen, and no
@@ -20,7 +21,7 @@ import numpy as np
 from numba import njit, prange
 from numba import uint64 as U
 
-from ._config import CACHE, parallel_kernel
+from ._config import CACHE, WORKERS, first_row, parallel_kernel
 
 
 @njit(cache=CACHE, inline="always")
@@ -120,103 +121,86 @@ def _prepare_all(rgb, x0, y0, x1, y1, margin):
 
 
 @njit(cache=CACHE, inline="always")
-def _band_range(kind, a0, b0, lo, hi, m, r0, r1, reach):
-    """Major-axis pixels [k0, k1] of a segment that can touch rows r0:r1: for a y-major
-    segment the rows themselves; for an x-major one the k whose minor coordinate
-    b0 + (k - a0) m lies within ``reach`` rows of the band (a safe superset; the
-    caller tests each pixel's row)."""
-    if kind == 2:
-        return max(lo, float(r0)), min(hi, float(r1 - 1))
-    if m == 0.0:
-        inside = r0 - reach <= b0 <= r1 + reach
-        return (lo, hi) if inside else (1.0, 0.0)
-    ka = a0 + (r0 - reach - b0) / m
-    kb = a0 + (r1 + reach - b0) / m
-    if ka > kb:
-        ka, kb = kb, ka
-    return max(lo, math.floor(_clamp(ka, lo - 1.0, hi + 1.0))), min(hi, math.ceil(_clamp(kb, lo - 1.0, hi + 1.0)))
-
-
-@njit(cache=CACHE, inline="always")
-def _in_band(kind, seg, i, r0, r1, reach):
-    """Prepared segment i (see :func:`_prepare_all`) for the band of rows r0:r1:
-    (a0, b0, a1, nm, m, k0, k1, x_major) with [k0, k1] from :func:`_band_range`."""
-    a0, b0, a1, nm, lo, hi, m = seg[i, 0], seg[i, 1], seg[i, 2], seg[i, 3], seg[i, 4], seg[i, 5], seg[i, 6]
-    k0, k1 = _band_range(kind[i], a0, b0, lo, hi, m, r0, r1, reach)
-    return a0, b0, a1, nm, m, k0, k1, kind[i] == 1
-
-
-#: Row bands the line kernels deal to threads (each pixel's row decides its band, so every
-#: pixel sees its segments in order, as a serial loop would).
-BANDS = 8
-
-
-@njit(cache=CACHE, inline="always")
-def _bands(H):
-    return min(H, BANDS)
+def _unpack(kind, seg, i):
+    """Prepared segment i (see :func:`_prepare_all`): (a0, b0, a1, nm, lo, hi, m, x_major)."""
+    return seg[i, 0], seg[i, 1], seg[i, 2], seg[i, 3], seg[i, 4], seg[i, 5], seg[i, 6], kind[i] == 1
 
 
 @parallel_kernel()
-def draw_lines(rgb, x0, y0, x1, y1, colors):
+def draw_lines(rgb, x0, y0, x1, y1, colors, workers=WORKERS):
     """Draw segments (x0, y0) -> (x1, y1) (screen pixels, centres at +0.5) into the
     C-contiguous (H, W, 3) uint8 image with colours (n, 3) uint8; later segments over
-    earlier ones.  Non-finite endpoints are skipped.  Threads share the rows in bands."""
-    H, W = rgb.shape[0], rgb.shape[1]
+    earlier ones.  Non-finite endpoints are skipped.  Worker t of ``workers`` draws the
+    pixels of rows t, t + workers, ...."""
+    W = rgb.shape[1]
     flat = rgb.reshape(-1)
     kind, seg = _prepare_all(rgb, x0, y0, x1, y1, 0.0)
-    nb = _bands(H)
-    for t in prange(nb):
-        r0, r1 = t * H // nb, (t + 1) * H // nb
+    nw = max(1, workers)
+    for t in prange(nw):
         for i in range(len(x0)):
             if kind[i] == 0:
                 continue
-            a0, b0, a1, nm, m, k0, k1, x_major = _in_band(kind, seg, i, r0, r1, 1.0)
+            a0, b0, a1, nm, lo, hi, m, x_major = _unpack(kind, seg, i)
             c0, c1, c2 = colors[i, 0], colors[i, 1], colors[i, 2]
             sk, sj = _strides(x_major, W)
-            for k in range(int(k0), int(k1) + 1):
-                b = math.floor(b0 + (k - a0) * m + 0.5)
-                if b < 0.0 or b > nm - 1.0:
-                    continue
-                if x_major and (b < r0 or b >= r1):
-                    continue
-                _put_at(flat, U(k) * sk + U(int(b)) * sj, c0, c1, c2)
+            if x_major:   # the row is the minor coordinate: this worker's pixels only
+                for k in range(int(lo), int(hi) + 1):
+                    b = math.floor(b0 + (k - a0) * m + 0.5)
+                    if b < 0.0 or b > nm - 1.0 or int(b) % nw != t:
+                        continue
+                    _put_at(flat, U(k) * sk + U(int(b)) * sj, c0, c1, c2)
+            else:         # the row is k: this worker's rows
+                for k in range(first_row(int(lo), t, nw), int(hi) + 1, nw):
+                    b = math.floor(b0 + (k - a0) * m + 0.5)
+                    if b < 0.0 or b > nm - 1.0:
+                        continue
+                    _put_at(flat, U(k) * sk + U(int(b)) * sj, c0, c1, c2)
+
+
+@njit(cache=CACHE, inline="always")
+def _wu_pixel(flat, o, sj, k, a0, a1, b0, m, f0, f1, f2, lo_j, hi_j, nw, t, x_major):
+    """Xiaolin Wu's two pixels at major-axis pixel k (byte offset o of minor pixel 0 ... see
+    :func:`draw_lines_wu`), those of the minor pixels lo_j..hi_j that are this worker's."""
+    span = min(a1, k + 0.5) - max(a0, k - 0.5)
+    if a1 == a0:
+        span = 1.0
+    if span <= 0.0:
+        return
+    span = min(span, 1.0)
+    b = b0 + (k - a0) * m
+    j = math.floor(b)
+    frac = b - j
+    # unsigned and modular: for j = -1, o + sj is still pixel j + 1 = 0
+    o = o + U(int(j)) * sj
+    if lo_j <= j <= hi_j and (not x_major or int(j) % nw == t):
+        _blend_at(flat, o, f0, f1, f2, (1.0 - frac) * span)
+    if lo_j <= j + 1.0 <= hi_j and (not x_major or (int(j) + 1) % nw == t):
+        _blend_at(flat, o + sj, f0, f1, f2, frac * span)
 
 
 @parallel_kernel()
-def draw_lines_wu(rgb, x0, y0, x1, y1, colors):
+def draw_lines_wu(rgb, x0, y0, x1, y1, colors, workers=WORKERS):
     """Anti-aliased segments (Xiaolin Wu) into a C-contiguous (H, W, 3) uint8 image: at
     every major-axis pixel k the exact line's minor coordinate b splits its coverage
     between pixels floor(b) and floor(b) + 1 (weights 1 - frac, frac), scaled at the two
     ends by the part of pixel k the segment spans; each pixel is blended towards the colour
-    by its weight.  Threads share the rows in bands."""
-    H, W = rgb.shape[0], rgb.shape[1]
+    by its weight.  Worker t of ``workers`` draws the pixels of rows t, t + workers, ...."""
+    W = rgb.shape[1]
     flat = rgb.reshape(-1)
     kind, seg = _prepare_all(rgb, x0, y0, x1, y1, 1.0)
-    nb = _bands(H)
-    for t in prange(nb):
-        r0, r1 = t * H // nb, (t + 1) * H // nb
+    nw = max(1, workers)
+    for t in prange(nw):
         for i in range(len(x0)):
             if kind[i] == 0:
                 continue
-            a0, b0, a1, nm, m, k0, k1, x_major = _in_band(kind, seg, i, r0, r1, 2.0)
+            a0, b0, a1, nm, lo, hi, m, x_major = _unpack(kind, seg, i)
             f0, f1, f2 = float(colors[i, 0]), float(colors[i, 1]), float(colors[i, 2])
-            # the minor-axis pixels this band may write: its rows, or every column
-            lo_row = 0.0 if not x_major else max(0.0, float(r0))
-            hi_row = nm - 1.0 if not x_major else min(nm - 1.0, float(r1 - 1))
             sk, sj = _strides(x_major, W)
-            for k in range(int(k0), int(k1) + 1):
-                span = min(a1, k + 0.5) - max(a0, k - 0.5)
-                if a1 == a0:
-                    span = 1.0
-                if span <= 0.0:
-                    continue
-                span = min(span, 1.0)
-                b = b0 + (k - a0) * m
-                j = math.floor(b)
-                frac = b - j
-                # unsigned and modular: for j = -1, o + sj is still pixel j + 1 = 0
-                o = U(k) * sk + U(int(j)) * sj
-                if lo_row <= j <= hi_row:
-                    _blend_at(flat, o, f0, f1, f2, (1.0 - frac) * span)
-                if lo_row <= j + 1.0 <= hi_row:
-                    _blend_at(flat, o + sj, f0, f1, f2, frac * span)
+            if x_major:   # rows are minor pixels: _wu_pixel keeps this worker's
+                for k in range(int(lo), int(hi) + 1):
+                    _wu_pixel(flat, U(k) * sk, sj, k, a0, a1, b0, m, f0, f1, f2, 0.0, nm - 1.0,
+                              nw, t, True)
+            else:         # the row is k: this worker's rows
+                for k in range(first_row(int(lo), t, nw), int(hi) + 1, nw):
+                    _wu_pixel(flat, U(k) * sk, sj, k, a0, a1, b0, m, f0, f1, f2, 0.0, nm - 1.0,
+                              nw, t, False)

@@ -8,7 +8,7 @@ import numpy as np
 from numba import njit, prange
 from numba import uint64 as U
 
-from ._config import CACHE, ERRORS, STRIPES, parallel_kernel
+from ._config import CACHE, ERRORS, WORKERS, parallel_kernel
 from .raster import copy_into, depth_row, row_runs
 
 
@@ -108,12 +108,14 @@ def _level(L):
 
 
 @parallel_kernel(error_model=ERRORS)
-def resolve(samples, n, rgb):
-    """rgb (H, W, 3) = the rounded mean of each pixel's n x n block of samples (nH, nW, 3)."""
+def resolve(samples, n, rgb, workers=WORKERS):
+    """rgb (H, W, 3) = the rounded mean of each pixel's n x n block of samples (nH, nW, 3);
+    worker t of ``workers`` does rows t, t + workers, ... (kernels._config.WORKERS)."""
     H, W = rgb.shape[0], rgb.shape[1]
     inv = 1.0 / (n * n)
-    for t in prange(STRIPES):
-        for row in range(t, H, STRIPES):
+    nw = max(1, workers)
+    for t in prange(nw):
+        for row in range(t, H, nw):
             for col in range(W):
                 for c in range(3):
                     s = 0
@@ -124,15 +126,18 @@ def resolve(samples, n, rgb):
 
 
 @parallel_kernel(error_model=ERRORS)
-def finish(face, shade, plane, poly_id, lit, K, inv_unit2, unit, out_intensity, out_depth, ft):
+def finish(face, shade, plane, poly_id, lit, K, inv_unit2, unit, out_intensity, out_depth, ft,
+           workers=WORKERS):
     """The Frame's float arrays from a pass's buffers, in one pass: the raw diffuse value
     I_c = K[id, c] shade (in ft) / unit^2 in float64 world units (0 on surfaces without a
     light, NaN on background) and the depth z_v = unit / (1/z_v), 1/z_v from the visible
-    polygon's plane as rasterize computed it (inf on background)."""
+    polygon's plane as rasterize computed it (inf on background).  Worker t of ``workers``
+    does rows t, t + workers, ...."""
     H, W = face.shape
     half = ft(0.5)
-    for t in prange(STRIPES):
-        for row in range(t, H, STRIPES):
+    nw = max(1, workers)
+    for t in prange(nw):
+        for row in range(t, H, nw):
             yc = ft(row) + half
             for col in range(W):
                 f = face[row, col]
@@ -150,12 +155,13 @@ def finish(face, shade, plane, poly_id, lit, K, inv_unit2, unit, out_intensity, 
 
 
 @parallel_kernel(error_model=ERRORS)
-def ids_of(face, poly_id, out_ids):
+def ids_of(face, poly_id, out_ids, workers=WORKERS):
     """Frame.ids from a pass's ``face`` buffer: poly_id of the visible polygon, -1 on
-    background."""
+    background.  Worker t of ``workers`` does rows t, t + workers, ...."""
     H, W = face.shape
-    for t in prange(STRIPES):
-        for row in range(t, H, STRIPES):
+    nw = max(1, workers)
+    for t in prange(nw):
+        for row in range(t, H, nw):
             for col in range(W):
                 f = face[row, col]
                 out_ids[row, col] = poly_id[f] if f >= 0 else -1

@@ -36,7 +36,7 @@ import numpy as np
 from numba import njit, prange
 from numba import uint64 as U
 
-from ._config import CACHE, ERRORS, STRIPES, parallel_kernel
+from ._config import CACHE, ERRORS, WORKERS, parallel_kernel
 from .shadowgrid import blocked
 
 #: Largest diffuse value a kernel writes (normalised units): a light on the surface itself.
@@ -421,11 +421,12 @@ PATTERN = 64
 
 
 @parallel_kernel(error_model=ERRORS)
-def fill_flat(rgb, vx, vy, start, colors):
+def fill_flat(rgb, vx, vy, start, colors, workers=WORKERS):
     """Flat-colour fill of convex polygons into a C-contiguous (H, W, 3) uint8 image, later
     polygons over earlier ones; the same fill rule as every kernel here.  Coordinates may be
     any finite float64 values: spans are clipped to the screen.  A span is copied from a
-    :data:`PATTERN`-pixel run of its colour, so it is filled at memcpy speed."""
+    :data:`PATTERN`-pixel run of its colour, so it is filled at memcpy speed.  Worker t of
+    ``workers`` does rows t, t + workers, ... (kernels._config.WORKERS)."""
     H, W = rgb.shape[0], rgb.shape[1]
     flat = rgb.reshape(-1)
     n = len(start) - 1
@@ -444,8 +445,9 @@ def fill_flat(rgb, vx, vy, start, colors):
             pattern[f, 3 * c + 1] = colors[f, 1]
             pattern[f, 3 * c + 2] = colors[f, 2]
     chunk = 3 * PATTERN
-    for t in prange(STRIPES):
-        for row in range(t, H, STRIPES):
+    nw = max(1, workers)
+    for t in prange(nw):
+        for row in range(t, H, nw):
             yc = row + 0.5
             for f in range(n):
                 c0, c1 = span_cols(vx, vy, start, r0, r1, f, row, yc, W)
