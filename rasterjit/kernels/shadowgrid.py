@@ -23,7 +23,9 @@ bit for bit because the boxes that are skipped provably cannot pass that test:
   casts no ray.  The projection is taken from the exact line of the ray (P to P + d), so
   a point a little off the ground, or a light rounded to float32, moves it by less than
   ``pad``.  A box reaching the light's height (its shadow unbounded) turns the map off.
+  A ground pixel whose map cell lists a few boxes tests those; more, it marches.
 
+Scenes of up to BRUTE_MAX boxes test every box (fewer slab tests than a march's steps).
 The grid is a tuple of arrays (see :func:`build`), so kernels take it as one argument.
 """
 import math
