@@ -237,12 +237,12 @@ def _grid_of_cubes_arrays(n):
 
 @st.composite
 def random_scene(draw):
-    n = draw(st.integers(1, 12))
+    n = draw(st.integers(sg.BRUTE_MAX + 1, 2 * sg.BRUTE_MAX + 10))   # enough to march
     cubes = []
     for i in range(n):
         corner = tuple(draw(st.floats(-200, 200, allow_nan=False)) for _ in range(2)) + \
             (draw(st.floats(-50, 150)),)
-        size = tuple(draw(st.floats(5, 120)) for _ in range(3))
+        size = tuple(draw(st.floats(2, 80)) for _ in range(3))
         cubes.append(rj.Cube(corner=corner, size=size, reflectivity=(0.7, 0.5, 0.3)))
     light = (draw(st.floats(-400, 400)), draw(st.floats(-400, 400)), draw(st.floats(-100, 400)))
     eye = (draw(st.floats(300, 600)), draw(st.floats(-600, 600)), draw(st.floats(150, 600)))
@@ -259,3 +259,8 @@ def test_random_scenes_give_brute_forces_frame(monkeypatch, s, precision):
     except rj.SceneError:   # a camera inside a cube
         return
     _assert_same(fast, slow)
+
+
+def test_the_frame_tests_use_the_grid():
+    """Scenes of up to BRUTE_MAX cubes test every cube; the scenes above have more."""
+    assert sum(len(s.cubes) > sg.BRUTE_MAX for s in SCENES.values()) >= 6
