@@ -153,7 +153,7 @@ def test_blocked_equals_testing_every_box(seed, ft):
             dx, dy, dz = Lf[0] - px, Lf[1] - py, Lf[2] - pz
             own = int(rng.integers(-1, n))
             args = (px, py, pz, dx, dy, dz, own)
-            want = sg._test_all(*args, lo_f, hi_f, ft(eps), ft(1) - ft(eps))
+            want = sg.test_all(*args, lo_f, hi_f, ft(eps), ft(1) - ft(eps))
             got = sg.blocked(*args, bool(ground[i]), lo_f, hi_f, ft(eps), ft(1) - ft(eps), grid, ulp)
             assert got == want, (seed, L, p[i], own)
             hits += want
@@ -173,7 +173,7 @@ def test_ground_points_under_no_shadow_are_lit_and_decided_without_a_march():
     for _ in range(3000):
         x, y = rng.uniform(-1, 1, size=2)
         d = L - np.array([x, y, 0.0])
-        shadowed = sg._test_all(x, y, 0.0, d[0], d[1], d[2], -1, lo, hi, 1e-9, 1 - 1e-9)
+        shadowed = sg.test_all(x, y, 0.0, d[0], d[1], d[2], -1, lo, hi, 1e-9, 1 - 1e-9)
         in_union = geo[sg._MA] <= x <= geo[sg._MB] and geo[sg._MA + 1] <= y <= geo[sg._MB + 1]
         if not in_union:
             assert not shadowed

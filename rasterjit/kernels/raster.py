@@ -37,7 +37,7 @@ from numba import njit, prange
 from numba import uint64 as U
 
 from ._config import CACHE, ERRORS, WORKERS, parallel_kernel
-from .shadowgrid import blocked
+from .shadowgrid import blocked_in, marches, test_all
 
 #: Largest diffuse value a kernel writes (normalised units): a light on the surface itself.
 I_LIMIT = 1e30
@@ -262,6 +262,8 @@ def _shadow_rays_row(fr, izr, shr, sr, yc, poly_id, K, sp, boxes, grid, ft):
     t_max = one - t_min
     # machine epsilon of ft (float32's 1 + 1e-10 rounds to 1)
     ulp = 1.1920928955078125e-07 if one + ft(1e-10) == one else 2.220446049250313e-16
+    geo, dims, cells, items, gcells, gitems = grid
+    march = marches(dims)   # a scene of few boxes tests them all
     for col in range(len(fr)):
         f = fr[col]
         if f < 0:
@@ -276,7 +278,12 @@ def _shadow_rays_row(fr, izr, shr, sr, yc, poly_id, K, sp, boxes, grid, ft):
         py = eye[1] + z * (ray0[1] + ray_u[1] * xc + ray_v[1] * yc)
         pz = eye[2] + z * (ray0[2] + ray_u[2] * xc + ray_v[2] * yc)
         dx, dy, dz = light[0] - px, light[1] - py, light[2] - pz
-        if blocked(px, py, pz, dx, dy, dz, pid - 1, pid == 0, lo, hi, t_min, t_max, grid, ulp):
+        if march:
+            hit = blocked_in(px, py, pz, dx, dy, dz, pid - 1, pid == 0, lo, hi, t_min, t_max,
+                             geo, dims, cells, items, gcells, gitems, ulp)
+        else:
+            hit = test_all(px, py, pz, dx, dy, dz, pid - 1, lo, hi, t_min, t_max)
+        if hit:
             sr[col] = True
             shr[col] = zero
 

@@ -258,16 +258,16 @@ def _ground_map(lo, hi, light, has_light, square, has_ground, pad, geo, dims):
 
 
 @njit(cache=CACHE, inline="always", error_model=ERRORS)
-def ray_delta(px, py, pz, grid, ulp):
+def ray_delta(px, py, pz, geo, ulp):
     """Whether a ray from (px, py, pz) may be marched: 4 delta <= pad, delta the slab
     test's reach (module docstring) with |box|, |light| <= 1 (normalised units)."""
-    geo = grid[0]
     m = max(abs(px), abs(py), abs(pz))
     return 32.0 * ulp * (m + 2.0) <= geo[_PAD]
 
 
 @njit(cache=CACHE, inline="always", error_model=ERRORS)
-def _test_all(px, py, pz, dx, dy, dz, own, lo, hi, t_min, t_max):
+def test_all(px, py, pz, dx, dy, dz, own, lo, hi, t_min, t_max):
+    """Brute force: whether the segment passes through any box but box ``own``."""
     for k in range(lo.shape[0]):
         if k == own:
             continue
@@ -314,11 +314,10 @@ def _clip_axis(p, d, o, u, t0, t1):
     return max(t0, ta), min(t1, tb)
 
 
-@njit(cache=CACHE, error_model=ERRORS)
-def _march(px, py, pz, dx, dy, dz, own, lo, hi, t_min, t_max, grid):
+@njit(cache=CACHE, inline="always", error_model=ERRORS)
+def _march(px, py, pz, dx, dy, dz, own, lo, hi, t_min, t_max, geo, dims, cells, items):
     """3D-DDA (Amanatides & Woo) of P + t d, 0 <= t <= 1, through the grid (float64), testing
     the boxes of every cell it visits until one is hit."""
-    geo, dims, cells, items = grid[0], grid[1], grid[2], grid[3]
     qx, qy, qz = np.float64(px), np.float64(py), np.float64(pz)
     ex, ey, ez = np.float64(dx), np.float64(dy), np.float64(dz)
     t0, t1 = _clip_axis(qx, ex, geo[_O], geo[_U], 0.0, 1.0)
@@ -359,17 +358,34 @@ def _march(px, py, pz, dx, dy, dz, own, lo, hi, t_min, t_max, grid):
 
 
 @njit(cache=CACHE, inline="always", error_model=ERRORS)
+def marches(dims):
+    """Whether rays march through the grid with these dims (more than BRUTE_MAX boxes)."""
+    return dims[_NB] > BRUTE_MAX
+
+
+@njit(cache=CACHE, error_model=ERRORS)
 def blocked(px, py, pz, dx, dy, dz, own, ground, lo, hi, t_min, t_max, grid, ulp):
     """Whether the shadow ray P + t d, t_min < t < t_max, passes through a box other than
     box ``own`` (-1: none), by the slab test in the precision of the arguments: the result
     of testing every box, testing only those the grid leaves possible.  ``ground``: P is
     a ground pixel's point (the ground map may decide it); ``ulp``: the unit roundoff of
-    the arguments' precision."""
-    dims = grid[1]
-    if dims[_NB] <= BRUTE_MAX or not ray_delta(px, py, pz, grid, ulp):
-        return _test_all(px, py, pz, dx, dy, dz, own, lo, hi, t_min, t_max)
+    the arguments' precision.  (A kernel that casts many rays unpacks the grid once and
+    calls :func:`blocked_in`.)"""
+    geo, dims, cells, items, gcells, gitems = grid
+    if not marches(dims):
+        return test_all(px, py, pz, dx, dy, dz, own, lo, hi, t_min, t_max)
+    return blocked_in(px, py, pz, dx, dy, dz, own, ground, lo, hi, t_min, t_max, geo, dims,
+                      cells, items, gcells, gitems, ulp)
+
+
+@njit(cache=CACHE, inline="always", error_model=ERRORS)
+def blocked_in(px, py, pz, dx, dy, dz, own, ground, lo, hi, t_min, t_max, geo, dims, cells,
+               items, gcells, gitems, ulp):
+    """:func:`blocked` with the grid's arrays (geo, dims, cells, items, gcells, gitems) as
+    arguments, for a grid of more than BRUTE_MAX boxes."""
+    if not ray_delta(px, py, pz, geo, ulp):
+        return test_all(px, py, pz, dx, dy, dz, own, lo, hi, t_min, t_max)
     if ground and dims[_MAP] == MAP_ON:
-        geo = grid[0]
         zpz = np.float64(pz)
         if abs(zpz) <= 0.25 * geo[_PAD] and np.float64(dz) > 0.0:
             # where the ray's line meets z = 0
@@ -383,10 +399,10 @@ def blocked(px, py, pz, dx, dy, dz, own, ground, lo, hi, t_min, t_max, grid, ulp
                 i = min(max(int(math.floor((gx - geo[_MO]) * geo[_MI])), 0), mx - 1)
                 j = min(max(int(math.floor((gy - geo[_MO + 1]) * geo[_MI + 1])), 0), my - 1)
                 c = j * mx + i
-                a, b = grid[4][c], grid[4][c + 1]
+                a, b = gcells[c], gcells[c + 1]
                 if a == b:
                     return False
                 if b - a <= 8:
                     return _test_list(px, py, pz, dx, dy, dz, own, lo, hi, t_min, t_max,
-                                      grid[5], a, b)
-    return _march(px, py, pz, dx, dy, dz, own, lo, hi, t_min, t_max, grid)
+                                      gitems, a, b)
+    return _march(px, py, pz, dx, dy, dz, own, lo, hi, t_min, t_max, geo, dims, cells, items)
