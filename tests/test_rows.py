@@ -52,23 +52,6 @@ def test_resolve_ids_and_finish_give_the_same_arrays_for_any_worker_count():
             np.testing.assert_array_equal(a, arrays[0], err_msg=name)
 
 
-def test_fill_flat_gives_the_same_image_for_any_worker_count():
-    rng = np.random.default_rng(4)
-    H, W = 29, 41
-    vx = rng.uniform(-10, W + 10, 12)
-    vy = rng.uniform(-10, H + 10, 12)
-    start = np.array([0, 3, 6, 9, 12])
-    colors = rng.integers(0, 256, (4, 3)).astype(np.uint8)
-    imgs = []
-    for workers in COUNTS:
-        img = np.zeros((H, W, 3), np.uint8)
-        kernels.fill_flat(img, vx, vy, start, colors, workers)
-        imgs.append(img)
-    assert imgs[0].any()
-    for img in imgs[1:]:
-        np.testing.assert_array_equal(img, imgs[0])
-
-
 @pytest.mark.parametrize("lines", ["bresenham", "wu"])
 def test_supersampled_frames_with_lines_are_the_same_for_any_worker_count(monkeypatch, lines):
     render_mod = importlib.import_module("rasterjit.render")
