@@ -31,16 +31,16 @@ def _rays(p, own, ground, light, lo, hi, grid, use_grid):
     """How many of the rays from p (n, 3) to the light are blocked (float64, as rasterize)."""
     n_hit = 0
     geo, dims, cells, items, gcells, gitems = grid
+    march = use_grid and sg.marches(dims)   # decided once, as rasterize does a row
     for i in range(p.shape[0]):
         dx, dy, dz = light[0] - p[i, 0], light[1] - p[i, 1], light[2] - p[i, 2]
-        if use_grid:
+        if march:
             hit = sg.blocked_in(p[i, 0], p[i, 1], p[i, 2], dx, dy, dz, own[i], ground[i], lo, hi,
                                 1e-9, 1.0 - 1e-9, geo, dims, cells, items, gcells, gitems,
-                                2.220446049250313e-16) if sg.marches(dims) else \
-                sg.test_all(p[i, 0], p[i, 1], p[i, 2], dx, dy, dz, own[i], lo, hi, 1e-9, 1.0 - 1e-9)
+                                2.220446049250313e-16)
         else:
             hit = sg.test_all(p[i, 0], p[i, 1], p[i, 2], dx, dy, dz, own[i], lo, hi, 1e-9,
-                               1.0 - 1e-9)
+                              1.0 - 1e-9)
         n_hit += hit
     return n_hit
 
