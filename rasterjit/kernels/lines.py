@@ -126,6 +126,35 @@ def _unpack(kind, seg, i):
     return seg[i, 0], seg[i, 1], seg[i, 2], seg[i, 3], seg[i, 4], seg[i, 5], seg[i, 6], kind[i] == 1
 
 
+@njit(cache=CACHE, inline="always")
+def _rows_of(a0, b0, m, lo, hi, nm):
+    """Rows rmin..rmax (clamped to the screen) that an x-major segment's pixels lo..hi can
+    touch: its minor coordinate b0 + (k - a0) m at both ends, with two rows to spare."""
+    va = _clamp(b0 + (lo - a0) * m, -4.0, nm + 4.0)
+    vb = _clamp(b0 + (hi - a0) * m, -4.0, nm + 4.0)
+    rmin = max(int(math.floor(min(va, vb))) - 2, 0)
+    rmax = min(int(math.floor(max(va, vb))) + 3, int(nm) - 1)
+    return rmin, rmax
+
+
+@njit(cache=CACHE, inline="always")
+def _row_window(r, a0, b0, m, d_lo, d_hi, lo, hi):
+    """Major-axis pixels k0..k1 (within lo..hi) of an x-major segment whose minor coordinate
+    b0 + (k - a0) m lies in [r + d_lo, r + d_hi), with a pixel to spare at both ends (the
+    caller tests each pixel's row exactly); all of lo..hi for a horizontal segment near r."""
+    if m == 0.0:
+        if r + d_lo - 1.0 <= b0 <= r + d_hi + 1.0:
+            return int(lo), int(hi)
+        return 1, 0
+    ka = a0 + (r + d_lo - b0) / m
+    kb = a0 + (r + d_hi - b0) / m
+    if ka > kb:
+        ka, kb = kb, ka
+    k0 = max(lo, math.floor(_clamp(ka, lo - 2.0, hi + 2.0)) - 1.0)
+    k1 = min(hi, math.ceil(_clamp(kb, lo - 2.0, hi + 2.0)) + 1.0)
+    return int(k0), int(k1)
+
+
 @parallel_kernel()
 def draw_lines(rgb, x0, y0, x1, y1, colors, workers=WORKERS):
     """Draw segments (x0, y0) -> (x1, y1) (screen pixels, centres at +0.5) into the
@@ -143,12 +172,16 @@ def draw_lines(rgb, x0, y0, x1, y1, colors, workers=WORKERS):
             a0, b0, a1, nm, lo, hi, m, x_major = _unpack(kind, seg, i)
             c0, c1, c2 = colors[i, 0], colors[i, 1], colors[i, 2]
             sk, sj = _strides(x_major, W)
-            if x_major:   # the row is the minor coordinate: this worker's pixels only
-                for k in range(int(lo), int(hi) + 1):
-                    b = math.floor(b0 + (k - a0) * m + 0.5)
-                    if b < 0.0 or b > nm - 1.0 or int(b) % nw != t:
-                        continue
-                    _put_at(flat, U(k) * sk + U(int(b)) * sj, c0, c1, c2)
+            if x_major:   # the row is the minor coordinate: this worker's rows, each the
+                # pixels k whose rounded minor coordinate is that row
+                rmin, rmax = _rows_of(a0, b0, m, lo, hi, nm)
+                for r in range(first_row(rmin, t, nw), rmax + 1, nw):
+                    k0, k1 = _row_window(r, a0, b0, m, -0.5, 0.5, lo, hi)
+                    for k in range(k0, k1 + 1):
+                        b = math.floor(b0 + (k - a0) * m + 0.5)
+                        if b != r:
+                            continue
+                        _put_at(flat, U(k) * sk + U(r) * sj, c0, c1, c2)
             else:         # the row is k: this worker's rows
                 for k in range(first_row(int(lo), t, nw), int(hi) + 1, nw):
                     b = math.floor(b0 + (k - a0) * m + 0.5)
@@ -158,24 +191,46 @@ def draw_lines(rgb, x0, y0, x1, y1, colors, workers=WORKERS):
 
 
 @njit(cache=CACHE, inline="always")
-def _wu_pixel(flat, o, sj, k, a0, a1, b0, m, f0, f1, f2, lo_j, hi_j, nw, t, x_major):
-    """Xiaolin Wu's two pixels at major-axis pixel k (byte offset o of minor pixel 0 ... see
-    :func:`draw_lines_wu`), those of the minor pixels lo_j..hi_j that are this worker's."""
+def _wu_weights(k, a0, a1, b0, m):
+    """Xiaolin Wu at major-axis pixel k: (ok, j, w0, w1), the minor pixel j = floor(b) under
+    the exact line and the weights of pixels j and j + 1 (ok False: k is past an end)."""
     span = min(a1, k + 0.5) - max(a0, k - 0.5)
     if a1 == a0:
         span = 1.0
     if span <= 0.0:
-        return
+        return False, 0.0, 0.0, 0.0
     span = min(span, 1.0)
     b = b0 + (k - a0) * m
     j = math.floor(b)
     frac = b - j
+    return True, j, (1.0 - frac) * span, frac * span
+
+
+@njit(cache=CACHE, inline="always")
+def _wu_pixel(flat, o, sj, k, a0, a1, b0, m, f0, f1, f2, lo_j, hi_j):
+    """Wu's two pixels j, j + 1 at major-axis pixel k, those within lo_j..hi_j (o: the byte
+    offset of minor pixel 0)."""
+    ok, j, w0, w1 = _wu_weights(k, a0, a1, b0, m)
+    if not ok:
+        return
     # unsigned and modular: for j = -1, o + sj is still pixel j + 1 = 0
     o = o + U(int(j)) * sj
-    if lo_j <= j <= hi_j and (not x_major or int(j) % nw == t):
-        _blend_at(flat, o, f0, f1, f2, (1.0 - frac) * span)
-    if lo_j <= j + 1.0 <= hi_j and (not x_major or (int(j) + 1) % nw == t):
-        _blend_at(flat, o + sj, f0, f1, f2, frac * span)
+    if lo_j <= j <= hi_j:
+        _blend_at(flat, o, f0, f1, f2, w0)
+    if lo_j <= j + 1.0 <= hi_j:
+        _blend_at(flat, o + sj, f0, f1, f2, w1)
+
+
+@njit(cache=CACHE, inline="always")
+def _wu_row_pixel(flat, o, k, a0, a1, b0, m, f0, f1, f2, r):
+    """Wu's pixel in row r at major-axis pixel k (byte offset o), if the line covers it."""
+    ok, j, w0, w1 = _wu_weights(k, a0, a1, b0, m)
+    if not ok:
+        return
+    if j == r:
+        _blend_at(flat, o, f0, f1, f2, w0)
+    elif j + 1.0 == r:
+        _blend_at(flat, o, f0, f1, f2, w1)
 
 
 @parallel_kernel()
@@ -196,11 +251,13 @@ def draw_lines_wu(rgb, x0, y0, x1, y1, colors, workers=WORKERS):
             a0, b0, a1, nm, lo, hi, m, x_major = _unpack(kind, seg, i)
             f0, f1, f2 = float(colors[i, 0]), float(colors[i, 1]), float(colors[i, 2])
             sk, sj = _strides(x_major, W)
-            if x_major:   # rows are minor pixels: _wu_pixel keeps this worker's
-                for k in range(int(lo), int(hi) + 1):
-                    _wu_pixel(flat, U(k) * sk, sj, k, a0, a1, b0, m, f0, f1, f2, 0.0, nm - 1.0,
-                              nw, t, True)
+            if x_major:   # rows are minor pixels: this worker's rows, each the pixels k
+                # whose pair of rows floor(b), floor(b) + 1 holds it
+                rmin, rmax = _rows_of(a0, b0, m, lo, hi, nm)
+                for r in range(first_row(rmin, t, nw), rmax + 1, nw):
+                    k0, k1 = _row_window(r, a0, b0, m, -1.0, 1.0, lo, hi)
+                    for k in range(k0, k1 + 1):
+                        _wu_row_pixel(flat, U(k) * sk + U(r) * sj, k, a0, a1, b0, m, f0, f1, f2, r)
             else:         # the row is k: this worker's rows
                 for k in range(first_row(int(lo), t, nw), int(hi) + 1, nw):
-                    _wu_pixel(flat, U(k) * sk, sj, k, a0, a1, b0, m, f0, f1, f2, 0.0, nm - 1.0,
-                              nw, t, False)
+                    _wu_pixel(flat, U(k) * sk, sj, k, a0, a1, b0, m, f0, f1, f2, 0.0, nm - 1.0)
