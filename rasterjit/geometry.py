@@ -22,6 +22,7 @@ from . import pipeline as pl
 from .constants import (BILINEAR, EXACT, FLAT, IDS, LIGHT_MARKER, NO_SHADOWS, PERSPECTIVE,
                         SHADOW_POLYGONS, SHADOW_RAYS)
 from .kernels import setup as ks
+from .kernels import shadowgrid
 from .scene import Cube, Ground, Light, Scene, SceneError
 
 AXIS_COLORS = np.array([[255, 0, 0], [0, 255, 0], [0, 0, 255]], dtype=np.uint8)
@@ -80,6 +81,18 @@ class Boxes(NamedTuple):
     eps: np.ndarray         # (1,) the ray's parameter range is (eps, 1 - eps)
 
 
+class Grid(NamedTuple):
+    """The cubes' uniform grid and ground shadow map for the shadow rays
+    (kernels.shadowgrid.build); read-only."""
+
+    geo: np.ndarray         # float64 grid geometry (origin, cell size, ...)
+    dims: np.ndarray        # int64 grid dimensions and flags
+    cells: np.ndarray       # int64 start of each cell's boxes in items
+    items: np.ndarray       # int64 box indices, cell by cell
+    gcells: np.ndarray      # int64 start of each ground-map cell's boxes in gitems
+    gitems: np.ndarray      # int64 box indices whose shadow covers a ground-map cell
+
+
 class View(NamedTuple):
     """The camera as the compiled set-up takes it (normalised units)."""
 
@@ -122,6 +135,7 @@ class FramePlan:
     shading: Shading
     shadows: Outlines       # empty unless shadow_mode is SHADOW_POLYGONS
     boxes: Boxes
+    grid: Grid              # the empty grid unless shadow_mode is SHADOW_RAYS
     K: np.ndarray           # (n_cubes + 1, 3) reflectivity by Frame id (0 the ground), in ft
     lines: Segments
 
@@ -270,6 +284,16 @@ class World:
         pw, counts = ks.shadow_hulls(self.lo, self.hi, self.Ps, square)
         return _frozen(pw), _frozen(counts)
 
+    @functools.cached_property
+    def shadow_grid(self) -> Grid:
+        """The cubes' uniform grid and ground shadow map for shadow rays
+        (kernels.shadowgrid.build), built once a scene."""
+        lit, grounded = self.Ps is not None, self.ground is not None
+        square = (pl.ground_corners(self.ground)[:, :2] / self.unit if grounded else np.zeros((1, 2)))
+        box = np.array([*square.min(axis=0), *square.max(axis=0)])
+        grid = shadowgrid.build(self.lo, self.hi, self.Ps if lit else np.zeros(3), lit, box, grounded)
+        return Grid(*(_frozen(a) for a in grid))
+
 
 def _frozen(a: np.ndarray) -> np.ndarray:
     a.setflags(write=False)
@@ -315,6 +339,15 @@ def _cast(ft, *arrays) -> tuple[np.ndarray, ...]:
     """The arrays in precision ft, contiguous and writable (as the kernels are compiled for)."""
     return tuple(np.ascontiguousarray(a, dtype=ft) if a.flags.writeable else np.array(a, dtype=ft)
                  for a in arrays)
+
+
+def shadow_grid(scene: Scene, unit: float, needed: bool) -> Grid:
+    """The plan's ``grid``: the scene's :attr:`World.shadow_grid` when shadow rays are cast
+    (`needed`), else the empty grid (nothing is built; every ray would test every box)."""
+    return world(scene, unit).shadow_grid if needed else _NO_GRID
+
+
+_NO_GRID = Grid(*shadowgrid.empty())
 
 
 _NONE = np.empty(0)
@@ -451,4 +484,5 @@ def build(scene: Scene, shading: str = "bilinear", precision=np.float64, shadows
         width=W, height=H, scale=cam.scale, unit=w.unit, near=near, T=cam.T_world, ft=ft,
         mode=mode, shadow_mode=shadow_mode,
         polygons=Polygons(vxf, vyf, start, r0, r1, planef, poly_id), refl=refl, shading=shade,
-        shadows=outlines, boxes=boxes, K=w.K.astype(ft), lines=lines)
+        shadows=outlines, boxes=boxes,
+        grid=shadow_grid(scene, w.unit, shadow_mode == SHADOW_RAYS), K=w.K.astype(ft), lines=lines)

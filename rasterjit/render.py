@@ -60,7 +60,7 @@ class _Pass:
 
     def ids(self) -> np.ndarray:
         ids = buffers.empty(self.face.shape, np.int32)
-        _kernel(kernels.ids_of, self.threads)(self.face, self.poly_id, ids)
+        _kernel(kernels.ids_of, self.threads)(self.face, self.poly_id, ids, _workers(self.threads))
         return ids
 
 
@@ -145,12 +145,12 @@ def render(scene: Scene, shading: str = "bilinear", *, precision: str = "float64
             fine = _rasterize(gs, n_threads, stages)
             fine_rgb = buffers.empty((n * H, n * W, 3), np.uint8)
             i_range = _post(scene, gs, fine, fine_rgb, n_threads, stages)
-            _kernel(kernels.resolve, n_threads)(fine_rgb, n, rgb)
+            _kernel(kernels.resolve, n_threads)(fine_rgb, n, rgb, _workers(n_threads))
             stages.append("resolve")
         if len(g.lines.x0):
             ln = g.lines
             draw = _kernel(kernels.draw_lines_wu if lines == "wu" else kernels.draw_lines, n_threads)
-            draw(rgb, ln.x0, ln.y0, ln.x1, ln.y1, ln.colors)
+            draw(rgb, ln.x0, ln.y0, ln.x1, ln.y1, ln.colors, _workers(n_threads))
             stages.append("draw_lines_wu" if lines == "wu" else "draw_lines")
     return Frame(rgb=rgb, shadow=centre.shadow, scale=g.scale, intensity_range=i_range,
                  shading=shading, stages=tuple(dict.fromkeys(stages)),
@@ -166,8 +166,8 @@ def _kernel(kernel, threads: int):
 
 
 def _workers(threads: int) -> int:
-    """How many row sets the raster and levels kernels deal the rows into: one a thread
-    (worker t has rows t, t + workers, ... and its own row buffers)."""
+    """How many row sets every parallel kernel deals the rows into: one a thread (worker t
+    has rows t, t + workers, ... and its own row buffers; kernels._config.WORKERS)."""
     return threads
 
 
@@ -178,7 +178,7 @@ def _float_arrays(p: _Pass, K: np.ndarray, unit: float) -> tuple[np.ndarray, np.
     depth = buffers.empty((H, W), np.float64)
     _kernel(kernels.finish, p.threads)(p.face, p.shade, p.plane, p.poly_id,
                                        p.mode != kernels.IDS, K, 1.0 / unit ** 2, unit, intensity,
-                                       depth, K.dtype.type)
+                                       depth, K.dtype.type, _workers(p.threads))
     return intensity, depth
 
 
@@ -210,7 +210,7 @@ def _rasterize(g: geometry.FramePlan, threads: int, stages: list[str]) -> _Pass:
     shadow = buffers.empty((H, W), np.bool_)
     shade = buffers.empty((H, W), g.ft)
     lo, hi = _kernel(kernels.rasterize, threads)(face, shadow, shade, f, g.mode, g.shading,
-                                                 g.shadow_mode, g.shadows, g.boxes, g.K, g.ft,
+                                                 g.shadow_mode, g.shadows, g.boxes, g.grid, g.K, g.ft,
                                                  _workers(threads))
     stages.append(_STAGE[g.mode])
     if g.shadow_mode != kernels.NO_SHADOWS:
