@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["qoi_encode", "qoi_decode", "raw_encode", "raw_decode",
+__all__ = ["qoi_encode", "qoi_decode", "code_blocks",
            "QOI_OK", "QOI_OVERRUN", "QOI_UNDERRUN", "QOI_TRUNCATED"]
 
 QOI_OK, QOI_OVERRUN, QOI_UNDERRUN, QOI_TRUNCATED = 0, 1, 2, 3
@@ -180,16 +180,6 @@ def qoi_decode(data: bytes, npixels: int) -> tuple[np.ndarray, int]:
     out = np.zeros(npixels, np.uint16)
     status, _ = _qoi_decode(np.frombuffer(data, np.uint8), out)
     return out, int(status)
-
-
-def raw_encode(pixels: np.ndarray) -> bytes:
-    """Raw coding: RGB565 big-endian."""
-    return np.ascontiguousarray(pixels, dtype=">u2").tobytes()
-
-
-def raw_decode(data: bytes) -> np.ndarray:
-    """Invert :func:`raw_encode` (``len(data)`` must be even)."""
-    return np.frombuffer(data, ">u2").astype(np.uint16)
 
 
 @njit(cache=True)

@@ -3,38 +3,53 @@
 ``Display(url)`` opens the link with :func:`serial.serial_for_url`
 (``/dev/ttyUSB0``, ``/dev/ttyACM0``, ``socket://host:port``, ``rfc2217://...``),
 handshakes (PROTOCOL section 4.1), and :meth:`Display.show` sends only what
-changed since the last frame the device acknowledged, as RECT packets in a
-credit window with selective retransmission (PROTOCOL section 5), then blocks
-until the device reports the end-of-frame.  Every wait has a deadline; a link
-that makes no progress for ``timeout`` seconds raises :class:`LinkTimeout`.
+changed since the last frame the device acknowledged (:mod:`rasterjit.hw.planning`),
+as RECT packets in a credit window with selective retransmission (PROTOCOL
+section 7), then blocks until the device reports the end of the frame.
+
+The bound on every wait (PROTOCOL section 7.3): ``show()`` and the constructor
+return or raise within ``timeout`` seconds of the last progress (the start of the
+call, a packet newly acknowledged, a completed handshake).  After any failure the
+next ``show()`` handshakes again, so the device's receive window starts afresh, and
+sends the whole frame: a loop that catches :class:`LinkError` never needs a new
+``Display``.
 """
 from __future__ import annotations
 
+import math
 import os
 import struct
 import time
 from collections import deque
 from dataclasses import asdict, dataclass
-from typing import Any, Iterator
+from typing import Any
 
 import numpy as np
 
 from . import protocol as P
-from numba import njit
-
-from .coding import code_blocks
+from .planning import FramePlan, dirty_rects, plan_frame, wire_size
 from .st7735 import rgb888_to_rgb565
 
 __all__ = ["Display", "FrameStats", "LinkError", "LinkTimeout", "DeviceRejected", "FrameError",
-           "to_rgb565", "dirty_rects", "plan_frame", "wire_size"]
+           "to_rgb565", "dirty_rects", "plan_frame", "wire_size", "check_hello", "best_packet_size"]
+
+FRAMING = 18         # bytes a RECT packet costs besides its pixel data: COBS code and delimiter,
+                     # type and seq, the RECT header, the CRC (the h of PROTOCOL section 7.4)
+ANSWER = 26          # wire bytes of an ACK or NAK (17-byte payload, 7 bytes of body, COBS, delimiter)
+MIN_PACKET = 24      # the smallest RECT payload the packet size adapts down to (15 data bytes)
+RTO_MIN, RTO_MAX, RTO_FIRST = 0.02, 1.0, 0.25   # retransmission timeout bounds, s (PROTOCOL 7.3)
+SYNC_RETRY = 0.25    # longest wait for a HELLO before SYNC is sent again, s
+MAX_RESETS = 8       # device resets in a row, with no packet acknowledged between, before giving up
+MAX_SIDE = 4096      # the largest panel side this host renders for
+_POLL = 0.003        # serial read timeout; _receive loops until its own deadline
 
 
 class LinkError(RuntimeError):
-    """The link failed (device gone, protocol mismatch, too many resets)."""
+    """The link failed (device gone, protocol mismatch, a HELLO this host cannot use)."""
 
 
 class LinkTimeout(LinkError):
-    """The device did not answer within the timeout."""
+    """The device made no progress within the timeout."""
 
 
 class DeviceRejected(LinkError):
@@ -59,6 +74,8 @@ class FrameStats:
     rects: int = 0
     changed_pixels: int = 0
     raw_bytes: int = 0
+    data_bytes: int = 0          # pixel-data bytes of the RECTs the device acknowledged, once each
+    packet_size: int = 0         # the RECT payload limit when the frame was done
     full: bool = False
     seconds: float = 0.0
 
@@ -80,167 +97,97 @@ def to_rgb565(frame: Any) -> np.ndarray:
                      f"or have rgb565(); got {a.dtype} array of shape {a.shape}")
 
 
-@njit(cache=True)
-def _changed_rects(a, b, band, gap, cols, out):
-    """Numba core of :func:`dirty_rects` over ``a != b``; fills ``out[k] = (x, y, w, h)``
-    and returns ``(k, changed pixels)``.  ``cols`` is scratch of ``a.shape[1]`` bools."""
-    height, width = a.shape
-    k = 0
-    changed = 0
-    for y0 in range(0, height, band):
-        y1 = min(height, y0 + band)
-        cols[:] = False
-        for yy in range(y0, y1):
-            for x in range(width):
-                if a[yy, x] != b[yy, x]:
-                    cols[x] = True
-                    changed += 1
-        band_start = k
-        x = 0
-        while x < width:
-            while x < width and not cols[x]:     # next changed column of this band
-                x += 1
-            if x == width:
-                break
-            x0 = x
-            last = x
-            x += 1
-            while x < width and x - last <= gap:
-                if cols[x]:
-                    last = x
-                x += 1
-            x1 = last + 1
-            top, bottom = y1, y0
-            for yy in range(y0, y1):
-                for xx in range(x0, x1):
-                    if a[yy, xx] != b[yy, xx]:
-                        top = min(top, yy)
-                        bottom = yy + 1
-                        break
-            merged = False
-            for r in range(band_start):      # a rect above, ending where this one starts
-                if out[r, 0] == x0 and out[r, 2] == x1 - x0 and out[r, 1] + out[r, 3] == top:
-                    out[r, 3] = bottom - out[r, 1]
-                    merged = True
-                    break
-            if not merged:
-                out[k, 0], out[k, 1], out[k, 2], out[k, 3] = x0, top, x1 - x0, bottom - top
-                k += 1
-            x = x1
-    return k, changed
+def check_hello(h: P.Hello, url: str = "the device") -> None:
+    """Every HELLO field against PROTOCOL section 4.2 and what this host can use;
+    raises :class:`LinkError` naming the field and its value."""
+    def bad(field: str, value: str, why: str) -> None:
+        raise LinkError(f"{url} sent a HELLO with {field} = {value}: {why}")
+    if h.version != P.VERSION:
+        bad("version", str(h.version), f"this host speaks protocol version {P.VERSION}")
+    if h.flags & ~0x03:
+        bad("flags", f"0x{h.flags:02x}", "only bits 0 (answer to SYNC) and 1 (BOOTED) are defined")
+    for field, side, offset in (("width", h.width, h.x_offset), ("height", h.height, h.y_offset)):
+        if not 1 <= side <= MAX_SIDE:
+            bad(field, str(side), f"this host drives panels of 1..{MAX_SIDE} pixels a side")
+        if side + offset > 0x10000:
+            name = "x_offset" if field == "width" else "y_offset"
+            bad(name, str(offset), f"with {field} {side} the panel's addresses pass 65535")
+    if h.pixel_format != P.PIXFMT_RGB565:
+        bad("pixel_format", f"0x{h.pixel_format:02x}", "this host sends RGB565 (0x05) only")
+    if h.max_payload < P.RECT_HEADER + 2:
+        bad("max_payload", str(h.max_payload), f"a RECT needs at least {P.RECT_HEADER + 2} bytes "
+            f"(its {P.RECT_HEADER}-byte header and one pixel)")
+    if not 1 <= h.credits <= P.MAX_WINDOW:
+        bad("credits", str(h.credits), f"the protocol allows 1..{P.MAX_WINDOW}")
+    if h.codings & ~0x03:
+        bad("codings", f"0x{h.codings:02x}", "only bits 0 (raw) and 1 (qoi565) are defined")
+    if not h.codings & 0x01:
+        bad("codings", f"0x{h.codings:02x}", "every device must take raw (bit 0)")
 
 
-@njit(cache=True)
-def _changed_rect_array(a, b, band, gap):
-    """``(rects, changed pixels)`` of ``a != b``: rects as an (n, 4) array of (x, y, w, h)."""
-    height, width = a.shape
-    out = np.empty(((height + band - 1) // band * (width // 2 + 1), 4), np.int64)
-    k, changed = _changed_rects(a, b, band, gap, np.empty(width, np.bool_), out)
-    return out[:k], changed
+def best_packet_size(p: float, largest: int) -> int:
+    """The RECT payload (header included) that maximises the goodput bound
+    ``n / (n + h) * (1 - p) ** (n + h)`` over ``n`` data bytes, ``h = FRAMING``
+    (PROTOCOL section 7.4), within ``MIN_PACKET .. largest``."""
+    smallest = min(MIN_PACKET, largest)
+    if p <= 0:
+        return largest
+    q = -math.log1p(-min(p, 0.5))
+    n = (-FRAMING + math.sqrt(FRAMING * FRAMING + 4 * FRAMING / q)) / 2   # d/dn of the log = 0
+    return max(smallest, min(largest, int(n) + P.RECT_HEADER))
 
 
-@njit(cache=True)
-def _column_blocks(rects, col_max):
-    """``rects`` cut into blocks at most ``col_max`` pixels wide (a raw row fits a packet)."""
-    n = 0
-    for i in range(rects.shape[0]):
-        n += (rects[i, 2] + col_max - 1) // col_max
-    blocks = np.empty((n, 4), np.int64)
-    k = 0
-    for i in range(rects.shape[0]):
-        x, y, w, h = rects[i, 0], rects[i, 1], rects[i, 2], rects[i, 3]
-        for cx in range(x, x + w, col_max):
-            blocks[k, 0], blocks[k, 1], blocks[k, 2], blocks[k, 3] = cx, y, min(col_max, x + w - cx), h
-            k += 1
-    return blocks
+class _ErrorRate:
+    """The line's byte error rate as the host sees it, from which transmissions drew no
+    answer, each weighted by its bytes there and back; older outcomes fade (factor
+    ``keep`` a transmission), so the estimate follows the line."""
+
+    def __init__(self, keep: float = 0.97) -> None:
+        self.keep = keep
+        self.count = 4.0          # a prior of four clean 1 KB transmissions
+        self.lost = 0.0
+        self.bytes = 4.0 * 1024
+
+    def record(self, nbytes: int, lost: bool) -> None:
+        k = self.keep
+        self.count = self.count * k + 1
+        self.lost = self.lost * k + lost
+        self.bytes = self.bytes * k + nbytes + ANSWER
+
+    def rate(self) -> float:
+        """Per-byte error rate: the loss fraction ``f`` of transmissions of mean length ``L``
+        gives ``p = -ln(1 - f) / L``."""
+        f = min(0.95, self.lost / self.count)
+        return -math.log1p(-f) * self.count / self.bytes if f > 1e-6 else 0.0
 
 
-@njit(cache=True)
-def _delta_kernel(frame, reference, max_data, allow_qoi):
-    """Changed rectangles of ``frame`` against ``reference``, coded, in one call:
-    ``(rect count, changed pixels, code, strips)`` (see :func:`~rasterjit.hw.coding.code_blocks`)."""
-    rects, changed = _changed_rect_array(frame, reference, 8, 12)
-    code, strips = code_blocks(frame, _column_blocks(rects, max_data // 2), max_data, allow_qoi)
-    return rects.shape[0], changed, code, strips
+class _Rtt:
+    """Round-trip estimate and retransmission timeout (RFC 6298: SRTT + 4 RTTVAR, Karn's
+    rule, doubling on each expiry until something new is acknowledged)."""
 
+    def __init__(self) -> None:
+        self.srtt: float | None = None
+        self.rttvar = 0.0
+        self.backoff = 1
 
-def dirty_rects(mask: np.ndarray, band: int = 8, gap: int = 12) -> list[tuple[int, int, int, int]]:
-    """Rectangles ``(x, y, w, h)`` covering every True of ``mask`` (PROTOCOL section 7.1):
-    column spans per band of rows (merged when less than ``gap`` columns apart), trimmed
-    to their changed rows, joined with an equal-width rectangle right above."""
-    mask = np.ascontiguousarray(mask, dtype=np.bool_)
-    rects, _ = _changed_rect_array(mask, np.zeros_like(mask), band, gap)
-    return [tuple(r) for r in rects.tolist()]
+    def sample(self, rtt: float) -> None:
+        if self.srtt is None:
+            self.srtt, self.rttvar = rtt, rtt / 2
+        else:
+            self.rttvar = 0.75 * self.rttvar + 0.25 * abs(self.srtt - rtt)
+            self.srtt = 0.875 * self.srtt + 0.125 * rtt
 
+    @property
+    def rto(self) -> float:
+        base = RTO_FIRST if self.srtt is None else self.srtt + max(0.002, 4 * self.rttvar)
+        return min(RTO_MAX, max(RTO_MIN, base) * self.backoff)
 
-def plan_frame(frame: np.ndarray, reference: np.ndarray | None, max_payload: int,
-               allow_qoi: bool = True) -> tuple[list[bytes], int, int]:
-    """RECT payloads that turn ``reference`` (None: unknown panel) into ``frame``.
+    def expired(self) -> None:
+        if self.rto < RTO_MAX:
+            self.backoff *= 2
 
-    Returns ``(payloads, rect count, changed pixels)``.  Each payload is at most
-    ``max_payload`` bytes and the smaller of raw and qoi565; the update is the
-    cheaper of the changed rectangles and the whole frame (PROTOCOL section 7)."""
-    payloads, rects, changed = _plan_lazily(frame, reference, max_payload, allow_qoi)
-    return list(payloads), rects, changed
-
-
-def _plan_lazily(frame: np.ndarray, reference: np.ndarray | None, max_payload: int,
-                 allow_qoi: bool) -> tuple[Iterator[bytes], int, int]:
-    """:func:`plan_frame` with the payloads made as they are taken, so the first packet
-    can be on the wire while the rest are made."""
-    max_data = max_payload - P.RECT_HEADER
-    if reference is None:
-        return _payloads_of(*_whole_frame(frame, max_data, allow_qoi)), 1, frame.size
-    nrects, changed, *delta = _delta_kernel(frame, reference, max_data, allow_qoi)
-    if changed >= frame.size // 16:   # a large change: the whole frame may be cheaper
-        full = _whole_frame(frame, max_data, allow_qoi)
-        if _payload_cost(full[1]) < _payload_cost(delta[1]):
-            return _payloads_of(*full), 1, int(changed)
-    return _payloads_of(*delta), int(nrects), int(changed)
-
-
-def _whole_frame(frame: np.ndarray, max_data: int, allow_qoi: bool) -> tuple[np.ndarray, np.ndarray]:
-    whole = np.array([[0, 0, frame.shape[1], frame.shape[0]]], np.int64)
-    return code_blocks(frame, _column_blocks(whole, max_data // 2), max_data, allow_qoi)
-
-
-def _payload_cost(strips: np.ndarray) -> int:
-    """Approximate wire bytes: payload, header, CRC, COBS code bytes, delimiter."""
-    n = strips[:, 6] + P.RECT_HEADER
-    return int((n + 9 + n // 254).sum())
-
-
-def _payloads_of(code: np.ndarray, strips: np.ndarray) -> Iterator[bytes]:
-    for x, y, w, h, coding, off, nbytes in strips.tolist():
-        yield P.rect_payload(x, y, w, h, coding, code[off:off + nbytes].tobytes())
-
-
-def wire_size(ptype: int, payload: bytes) -> int:
-    """Bytes on the wire for one packet (COBS, delimiter, header, CRC)."""
-    return len(P.frame(P.build_body(ptype, 0, payload)))
-
-
-_POLL = 0.01   # serial read timeout; _receive loops until its own deadline
-
-
-class _Queue:
-    """The packets of one frame still to send: RECTs coded when taken, then the EOF."""
-
-    def __init__(self, payloads: Iterator[bytes], eof: bytes) -> None:
-        self._payloads = payloads
-        self._eof: bytes | None = eof
-
-    def __bool__(self) -> bool:
-        return self._eof is not None
-
-    def popleft(self) -> tuple[int, bytes]:
-        payload = next(self._payloads, None)
-        if payload is not None:
-            return P.T_RECT, payload
-        if self._eof is None:
-            raise IndexError("no packets left")
-        eof, self._eof = self._eof, None
-        return P.T_EOF, eof
+    def progressed(self) -> None:
+        self.backoff = 1
 
 
 class _Reset(Exception):
@@ -252,9 +199,20 @@ class _Inflight:
     ptype: int
     payload: bytes
     wire: bytes
+    order: int = 0            # the number of its latest transmission
+    sent_at: float = 0.0      # when that transmission was written
+    tries: int = 0
+
+
+@dataclass
+class _Out:
+    """One transmission still expecting its answer (PROTOCOL 7.3: the link is FIFO)."""
+
+    seq: int
     order: int
+    nbytes: int
     sent_at: float
-    tries: int = 1
+    first: bool               # the packet's first transmission (Karn: only these time the RTT)
 
 
 class Display:
@@ -262,26 +220,31 @@ class Display:
 
     def __init__(self, url: str, *, baudrate: int = 921600, timeout: float = 5.0,
                  packet_size: int | None = None, codings: str = "auto", serial: Any = None) -> None:
-        if timeout <= 0:
-            raise ValueError(f"timeout must be > 0 s, got {timeout}")
+        if not timeout > 0 or not math.isfinite(timeout):
+            raise ValueError(f"timeout must be a finite number > 0 s, got {timeout}")
         if codings not in ("auto", "raw"):
             raise ValueError(f"codings must be 'auto' or 'raw', got {codings!r}")
-        if packet_size is not None and not 64 <= packet_size <= 65000:
-            raise ValueError(f"packet size must be 64..65000 bytes, got {packet_size}")
+        if packet_size is not None and not MIN_PACKET <= packet_size <= 65535:
+            raise ValueError(f"packet size must be {MIN_PACKET}..65535 bytes, got {packet_size}")
         self.url = url
         self.timeout = timeout
-        self.allow_qoi = codings == "auto"
+        self._want_qoi = codings == "auto"
+        self.allow_qoi = self._want_qoi
         self._fixed_packet = packet_size
+        self._progress_at = time.monotonic()
         self.ser = serial if serial is not None else _open(url, baudrate, timeout)
         self._splitter = P.FrameSplitter()
         self._next_seq = 0
         self._order = 0
-        self._frame_id = 0
-        self._frames_done = 0
-        self._outstanding: deque[tuple[int, int]] = deque()   # (seq, order) not yet answered
-        self._srtt: float | None = None
-        self._rttvar = 0.0
-        self._rto = 1.0
+        self._frame_id = int.from_bytes(os.urandom(4), "little") or 1   # not a frames_done of another host
+        self._last_done: int | None = None
+        self._done = False
+        self._outstanding: deque[_Out] = deque()
+        self._rtt = _Rtt()
+        self._errors = _ErrorRate()
+        self._synced = False
+        self._acked_since_reset = True
+        self.hello: P.Hello | None = None
         self.reference: np.ndarray | None = None
         self.totals = FrameStats()
         self.frames = 0
@@ -290,8 +253,9 @@ class Display:
         except BaseException:
             self.ser.close()
             raise
-        self.packet_size = self._initial_packet_size()
-        _plan_lazily(np.zeros((1, 1), np.uint16), np.ones((1, 1), np.uint16), 64, True)   # load the JIT code
+        self.packet_size = self._largest_packet()
+        plan = FramePlan(np.zeros((2, 2), np.uint16), np.ones((2, 2), np.uint16), 64, True)  # load the JIT code
+        plan.recut(32)
 
     # -- public -------------------------------------------------------------
     @property
@@ -305,22 +269,27 @@ class Display:
         return self.hello.height
 
     def show(self, frame: Any) -> FrameStats:
-        """Put ``frame`` on the panel; returns when the device reports it complete."""
+        """Put ``frame`` on the panel; returns when the device reports it complete.
+
+        Raises :class:`LinkTimeout` when nothing progresses for ``timeout`` seconds,
+        :class:`LinkError` for other link failures (the next call recovers)."""
         px = to_rgb565(frame)
         if px.shape != (self.height, self.width):
             raise FrameError(f"frame is {px.shape[1]}x{px.shape[0]} but the panel is {self.width}x{self.height}")
         stats = FrameStats(raw_bytes=px.size * 2)
         t0 = time.monotonic()
+        self._progress_at = t0
         try:
             self._show(px, stats)
         except BaseException:
             self.reference = None   # the panel holds an unknown mix now
+            self._synced = False    # and the device's window an unknown state: handshake first
             raise
         finally:
             stats.seconds = time.monotonic() - t0
+            stats.packet_size = self.packet_size
             self._accumulate(stats)
         self.reference = px.copy()
-        self._adapt_packet_size(stats)
         return stats
 
     def close(self) -> None:
@@ -335,222 +304,266 @@ class Display:
 
     # -- handshake ------------------------------------------------------------
     def _handshake(self) -> None:
-        """SYNC until a HELLO carries our nonce (PROTOCOL section 4.1)."""
+        """SYNC until a HELLO carries our nonce (PROTOCOL section 4.1), by the deadline
+        ``timeout`` after the last progress; the window restarts at our next sequence number."""
+        import serial
         nonce = int.from_bytes(os.urandom(4), "little")
-        deadline = time.monotonic() + self.timeout
-        self.ser.reset_input_buffer()
+        deadline = self._progress_at + self.timeout
+        try:
+            self.ser.reset_input_buffer()
+        except (OSError, serial.SerialException) as e:
+            raise LinkError(f"cannot use {self.url}: {e}") from None
+        self._splitter = P.FrameSplitter()
+        sync = P.frame(P.build_body(P.T_SYNC, 0, P.sync_payload(nonce, self._next_seq)))
+        wait = min(SYNC_RETRY, self._rtt.rto * 2)
         while time.monotonic() < deadline:
-            self._write(P.frame(P.build_body(P.T_SYNC, 0, P.sync_payload(nonce, self._next_seq))))
-            answer_by = min(deadline, time.monotonic() + 0.25)
+            sent = time.monotonic()
+            self._write(sync, deadline)
+            answer_by = min(deadline, sent + wait)
             while time.monotonic() < answer_by:
                 for ptype, _, payload in self._receive(answer_by):
                     hello = _hello_or_none(ptype, payload)
-                    if hello is not None and hello.nonce == nonce and not hello.booted:
-                        return self._accept(hello)
+                    if hello is None or hello.nonce != nonce or not hello.flags & 0x01:
+                        continue   # stale answers, unsolicited HELLOs, noise
+                    return self._accept(hello)
+            wait = min(SYNC_RETRY, wait * 2)
         raise LinkTimeout(f"no handshake from the device at {self.url} within {self.timeout:g} s "
                           f"(is the board or the emulator running, and the baud rate right?)")
 
     def _accept(self, hello: P.Hello) -> None:
-        if hello.version != P.VERSION:
-            raise LinkError(f"device at {self.url} speaks protocol version {hello.version}, "
-                            f"this host speaks {P.VERSION}")
-        if hello.pixel_format != P.PIXFMT_RGB565:
-            raise LinkError(f"device pixel format 0x{hello.pixel_format:02x} is not RGB565 (0x05)")
+        check_hello(hello, f"the device at {self.url}")
+        if hello.booted:
+            raise LinkError(f"the device at {self.url} answered SYNC with a HELLO whose flags = "
+                            f"0x{hello.flags:02x} say BOOTED (not synchronised)")
+        old = self.hello
+        if old is not None and (old.width, old.height) != (hello.width, hello.height):
+            raise LinkError(f"the device at {self.url} is now {hello.width}x{hello.height}, "
+                            f"was {old.width}x{old.height} (another board?)")
         self.hello = hello
         self.window = min(hello.credits, P.MAX_WINDOW)
-        if not hello.codings & 2:
-            self.allow_qoi = False
+        self.allow_qoi = self._want_qoi and bool(hello.codings & 0x02)
+        if old is not None:
+            self.packet_size = min(self.packet_size, self._largest_packet())
+        self._synced = True
+        self.reference = None
+        self._outstanding.clear()
+        self._progress_at = time.monotonic()
 
-    def _initial_packet_size(self) -> int:
+    def _largest_packet(self) -> int:
         """The device's maximum, or the caller's fixed size if that is smaller."""
         top = self.hello.max_payload
         return top if self._fixed_packet is None else min(self._fixed_packet, top)
 
-    def _adapt_packet_size(self, s: FrameStats) -> None:
-        """Shorter packets on a lossy link, back up to the device's maximum on a clean one."""
-        if self._fixed_packet is not None or not s.packets:
-            return
-        lossy = s.retransmits / s.packets
-        if lossy > 0.2:
-            self.packet_size = max(96, self.packet_size // 2)
-        elif lossy == 0:
-            self.packet_size = min(self.hello.max_payload, self.packet_size * 2)
+    def _adapt_packet_size(self) -> None:
+        """The packet size that the measured error rate makes best (PROTOCOL 7.4)."""
+        if self._fixed_packet is None:
+            self.packet_size = best_packet_size(self._errors.rate(), self._largest_packet())
 
     # -- one frame --------------------------------------------------------------
     def _show(self, px: np.ndarray, stats: FrameStats) -> None:
-        resets_left = 8
+        resets = 0
         while True:
-            self._frame_id = (self._frame_id + 1) & 0xFFFFFFFF or 1
-            payloads, stats.rects, stats.changed_pixels = _plan_lazily(
-                px, self.reference, self.packet_size, self.allow_qoi)
-            stats.full = self.reference is None
+            if not self._synced:
+                self._handshake()
+            self._adapt_packet_size()
+            plan = FramePlan(px, self.reference, self.packet_size, self.allow_qoi)
+            self._frame_id = self._new_frame_id()
+            stats.rects, stats.changed_pixels, stats.full = plan.rects, plan.changed, plan.full
             stats.frame = self._frame_id
-            packets = _Queue(payloads, struct.pack("<I", self._frame_id))
+            self._acked_since_reset = False
             try:
-                return self._transfer(packets, stats)
+                return self._transfer(plan, stats)
             except _Reset:
                 stats.resets += 1
-                resets_left -= 1
-                if not resets_left:
-                    raise LinkError(f"device at {self.url} keeps resetting (8 resets during one frame)")
+                resets = 1 if self._acked_since_reset else resets + 1
+                self._synced = False
                 self.reference = None
-                self._handshake()
-                self._outstanding.clear()
+                if resets >= MAX_RESETS:
+                    raise LinkError(f"device at {self.url} keeps resetting ({MAX_RESETS} resets in a row "
+                                    f"with no packet acknowledged between them)") from None
 
-    def _transfer(self, packets: list[tuple[int, bytes]], stats: FrameStats) -> None:
+    def _new_frame_id(self) -> int:
+        """The next frame id: never 0, never the frames_done the device last reported."""
+        fid = self._frame_id
+        while True:
+            fid = (fid + 1) & 0xFFFFFFFF
+            if fid and fid != self._last_done:
+                return fid
+
+    def _transfer(self, plan: FramePlan, stats: FrameStats) -> None:
         """Selective repeat in a credit window until the device reports the frame done."""
-        queue = packets
         inflight: dict[int, _Inflight] = {}
-        retx: deque[int] = deque()
-        last_progress = time.monotonic()
-        done = False
-        while not done:
-            self._send_ready(queue, inflight, retx, stats)
-            deadline = self._wait_deadline(inflight)
-            responses = self._receive(deadline)
+        retx: list[int] = []
+        eof: list[bytes] = [struct.pack("<I", self._frame_id)]   # emptied once it is sent
+        self._done = False
+        self._timer_from = time.monotonic()
+        while True:
+            if not inflight and (eof or len(plan)):
+                self._timer_from = time.monotonic()   # the timer runs from the first packet out
+            self._send_ready(plan, eof, inflight, retx, stats)
+            if self._done and not eof and not len(plan):
+                return
             now = time.monotonic()
-            if not responses:
-                if now - last_progress > self.timeout:
-                    raise LinkTimeout(f"device at {self.url} acknowledged nothing for {self.timeout:g} s "
-                                      f"({len(inflight)} packets unacknowledged, {stats.retransmits} retransmits)")
-                self._on_timeout(inflight, retx, stats, now)
-                continue
-            for ptype, _, payload in responses:
-                if self._on_response(ptype, payload, inflight, retx, stats):
-                    last_progress = time.monotonic()
-            done = not queue and not inflight and self._frames_done == self._frame_id
+            give_up = self._progress_at + self.timeout
+            if now >= give_up:
+                raise LinkTimeout(self._stuck(inflight, stats))
+            timer = self._timer_from + self._rtt.rto
+            for ptype, _, payload in self._receive(min(timer, give_up)):
+                self._on_response(ptype, payload, inflight, retx, stats)
+            if self._done and not eof and not len(plan):
+                return
+            now = time.monotonic()
+            if now >= self._timer_from + self._rtt.rto:   # RFC 6298 5.4-5.6
+                stats.timeouts += 1
+                if inflight:            # resend the oldest; its answer writes off the rest
+                    oldest = min(inflight, key=lambda q: (q - self._next_seq) & 0xFFFF)
+                    if oldest not in retx:
+                        retx.insert(0, oldest)
+                else:                   # all acknowledged, no end-of-frame yet: probe with the EOF
+                    self._probe(stats)
+                self._rtt.expired()
+                self._timer_from = now
 
-    def _send_ready(self, queue, inflight, retx, stats: FrameStats) -> None:
-        """Resend what was lost (one write), then fill the credit window, writing each new
-        packet as soon as it is coded, so the link is busy while the next one is made."""
+    def _stuck(self, inflight: dict[int, _Inflight], stats: FrameStats) -> str:
+        what = (f"{len(inflight)} packets unacknowledged" if inflight
+                else "every packet acknowledged but the frame never reported done")
+        return (f"device at {self.url} made no progress for {self.timeout:g} s ({what}, "
+                f"{stats.retransmits} retransmits, {stats.resets} resets)")
+
+    def _send_ready(self, plan: FramePlan, eof: list[bytes], inflight, retx, stats: FrameStats) -> None:
+        """Resend what was lost and fits the window (one write), then fill the credit window,
+        writing each new packet as soon as it is coded, so the link is busy while the next is made."""
         out: list[bytes] = []
-        while retx:
-            seq = retx.popleft()
-            if seq in inflight:
-                out.append(self._send(seq, inflight[seq], stats, again=True))
+        for seq in list(retx):
+            item = inflight.get(seq)
+            if item is None:
+                retx.remove(seq)
+            elif self._fits(seq, inflight):
+                retx.remove(seq)
+                out.append(self._send(seq, item, stats))
         if out:
             self._write(b"".join(out))
-        while queue and len(inflight) < self.window and self._in_window(inflight):
-            ptype, payload = queue.popleft()
+        while (len(plan) or eof) and len(inflight) < self.window and self._fits(self._next_seq, inflight):
+            if len(plan):
+                if abs(plan.max_payload - self.packet_size) * 8 > plan.max_payload:
+                    plan.recut(self.packet_size)   # the error rate moved: re-cut what is left
+                ptype, payload = P.T_RECT, plan.take()
+            else:
+                ptype, payload = P.T_EOF, eof.pop()
             seq = self._next_seq
             self._next_seq = (seq + 1) & 0xFFFF
-            item = _Inflight(ptype, payload, P.frame(P.build_body(ptype, seq, payload)), 0, 0.0, 0)
+            item = _Inflight(ptype, payload, P.frame(P.build_body(ptype, seq, payload)))
             inflight[seq] = item
-            self._write(self._send(seq, item, stats, again=False))
+            self._write(self._send(seq, item, stats))
 
-    def _in_window(self, inflight: dict[int, _Inflight]) -> bool:
+    def _fits(self, seq: int, inflight: dict[int, _Inflight]) -> bool:
+        """Whether ``seq`` is less than ``window`` ahead of the oldest unacknowledged packet."""
         if not inflight:
             return True
         oldest = min(inflight, key=lambda s: (s - self._next_seq) & 0xFFFF)
-        return (self._next_seq - oldest) & 0xFFFF < self.window
+        return (seq - oldest) & 0xFFFF < self.window
 
-    def _send(self, seq: int, item: _Inflight, stats: FrameStats, again: bool) -> bytes:
+    def _send(self, seq: int, item: _Inflight, stats: FrameStats) -> bytes:
         """Account for one (re)transmission; returns its wire bytes."""
         self._order += 1
         item.order = self._order
-        self._outstanding.append((seq, self._order))
         item.sent_at = time.monotonic()
+        self._outstanding.append(_Out(seq, self._order, len(item.wire), item.sent_at, item.tries == 0))
+        stats.retransmits += item.tries > 0
         item.tries += 1
-        if item.tries > 64:
-            raise LinkError(f"packet {seq} to {self.url} was lost 64 times; giving up")
         stats.wire_bytes += len(item.wire)
         stats.packets += 1
-        stats.retransmits += again
         return item.wire
 
-    def _wait_deadline(self, inflight: dict[int, _Inflight]) -> float:
-        if not inflight:
-            return time.monotonic() + self._rto
-        return min(i.sent_at for i in inflight.values()) + self._rto
+    def _probe(self, stats: FrameStats) -> None:
+        """Every packet is acknowledged but no ACK said the frame is done: send the EOF
+        again; the device answers a duplicate with its current state (PROTOCOL 5.1)."""
+        seq = (self._next_seq - 1) & 0xFFFF
+        wire = P.frame(P.build_body(P.T_EOF, seq, struct.pack("<I", self._frame_id)))
+        stats.retransmits += 1
+        stats.packets += 1
+        stats.wire_bytes += len(wire)
+        self._write(wire)
 
-    def _on_timeout(self, inflight, retx, stats: FrameStats, now: float) -> None:
-        """RTO expired: resend what is overdue (oldest first) and back off."""
-        stats.timeouts += 1
-        self._outstanding.clear()   # what is still out is lost or answered: match afresh
-        overdue = sorted((i.order, s) for s, i in inflight.items()
-                         if now - i.sent_at >= self._rto * 0.99 and s not in retx)
-        retx.extend(s for _, s in overdue)
-        self._rto = min(2.0, self._rto * 2)
-
-    def _on_response(self, ptype: int, payload: bytes, inflight, retx, stats: FrameStats) -> bool:
-        """Handle one packet from the device; True if it acknowledged something new."""
+    def _on_response(self, ptype: int, payload: bytes, inflight, retx, stats: FrameStats) -> None:
+        """Handle one packet from the device."""
         if ptype == P.T_HELLO:
             hello = _hello_or_none(ptype, payload)
             if hello is not None and (hello.booted or hello.boot_id != self.hello.boot_id):
                 raise _Reset()
-            return False
+            return   # an extra answer to one of our SYNCs
         if ptype not in (P.T_ACK, P.T_NAK):
-            return False
+            return
         try:
             ack = P.parse_ack(payload)
         except P.PacketError:
-            return False   # a good CRC around a bad length: not from a device of this version
+            return   # a good CRC around a bad length: not from a device of this version
         if ack.boot_id != self.hello.boot_id:
             raise _Reset()
+        now = time.monotonic()
         if ptype == P.T_NAK:
             stats.naks += 1
             self._check_rejection(ack, inflight)
-        self._frames_done = ack.frames_done
-        progress = self._drop_acked(ack, inflight)
-        if ptype == P.T_ACK or ack.extra > 3:
-            self._answered(ack.seq, inflight, retx)
-        else:                                   # reasons 1-3: the oldest transmission was damaged
-            self._answered(None, inflight, retx)
-        return progress
+            if ack.extra == 7:      # beyond the device's window: it holds fewer than it said
+                d = (ack.seq - ack.base) & 0xFFFF
+                if d < 0x8000:
+                    self.window = max(1, min(self.window, d))
+        if ack.frames_done == self._frame_id:
+            self._done = True       # latched: a stale ACK after this one does not undo it
+        self._last_done = ack.frames_done
+        if self._drop_acked(ack, inflight, stats):
+            self._progress_at = self._timer_from = now   # progress restarts the timer (RFC 6298 5.3)
+            self._acked_since_reset = True
+            self._rtt.progressed()
+        damaged = ptype == P.T_NAK and ack.extra <= 3
+        self._answered(None if damaged else ack.seq, inflight, retx, now)
 
     def _check_rejection(self, ack: P.Ack, inflight) -> None:
         if ack.seq != P.NO_SEQ and ack.extra in (4, 5, 6, 8) and ack.seq in inflight:
             raise DeviceRejected(f"device at {self.url} rejected packet {ack.seq}: "
                                  f"{P.REASONS.get(ack.extra, 'reason %d' % ack.extra)}")
 
-    def _drop_acked(self, ack: P.Ack, inflight) -> bool:
-        now = time.monotonic()
+    def _drop_acked(self, ack: P.Ack, inflight, stats: FrameStats) -> bool:
         done = [s for s in inflight if ack.received(s)]
         for s in done:
             item = inflight.pop(s)
-            if item.tries == 1:
-                self._rtt_sample(now - item.sent_at)
-        if done:
-            self._rto = self._base_rto()   # progress ends any backoff
+            if item.ptype == P.T_RECT:
+                stats.data_bytes += len(item.payload) - P.RECT_HEADER
         return bool(done)
 
-    def _base_rto(self) -> float:
-        if self._srtt is None:
-            return 1.0
-        return min(2.0, max(0.03, self._srtt + 4 * self._rttvar))
-
-    def _answered(self, seq: int | None, inflight, retx) -> None:
+    def _answered(self, seq: int | None, inflight, retx: list[int], now: float) -> None:
         """Match an answer to the transmission it answers (the link is FIFO, one answer per
         frame; PROTOCOL 7.3): transmissions before it drew no answer and were lost, a
         NAK for damage (``seq`` None) answers the oldest one.  Resend those now."""
         out = self._outstanding
-        if seq is not None and not any(s == seq for s, _ in out):
+        if seq is not None and not any(o.seq == seq for o in out):
             return   # an answer to a transmission already written off
         while out:
-            s, order = out.popleft()
-            if seq is not None and s == seq:
-                return
-            item = inflight.get(s)
-            if item is not None and item.order == order and s not in retx:
-                retx.append(s)   # its latest transmission is lost or damaged
+            o = out.popleft()
+            item = inflight.get(o.seq)
+            latest = item is not None and item.order == o.order
+            if seq is not None and o.seq == seq:
+                self._errors.record(o.nbytes, False)   # it got through
+                if o.first:
+                    self._rtt.sample(now - o.sent_at)
+                break
+            self._errors.record(o.nbytes, True)
+            if latest and o.seq not in retx:
+                retx.append(o.seq)   # its latest transmission is lost or damaged
             if seq is None:
-                return
-
-    def _rtt_sample(self, rtt: float) -> None:
-        if self._srtt is None:
-            self._srtt, self._rttvar = rtt, rtt / 2
-        else:
-            self._rttvar = 0.75 * self._rttvar + 0.25 * abs(self._srtt - rtt)
-            self._srtt = 0.875 * self._srtt + 0.125 * rtt
-        self._rto = self._base_rto()
+                break
+        self._adapt_packet_size()   # shrinks after losses, grows back over clean answers
 
     # -- I/O --------------------------------------------------------------------
-    def _write(self, data: bytes) -> None:
+    def _write(self, data: bytes, deadline: float | None = None) -> None:
+        """Write; a write the port blocks is lost (retransmission covers it) unless the
+        deadline has passed by then."""
         import serial
         try:
             self.ser.write(data)
         except serial.SerialTimeoutException:
-            raise LinkTimeout(f"writing to {self.url} blocked for more than {self.timeout:g} s") from None
+            if time.monotonic() >= (self._progress_at + self.timeout if deadline is None else deadline):
+                raise LinkTimeout(f"writing to {self.url} blocked for more than {self.timeout:g} s") from None
         except (OSError, serial.SerialException) as e:
             raise LinkError(f"writing to {self.url} failed: {e}") from None
 
@@ -581,10 +594,11 @@ class Display:
         t = self.totals
         self.frames += 1
         for k in ("wire_bytes", "packets", "retransmits", "naks", "timeouts", "resets", "rects",
-                  "changed_pixels", "raw_bytes"):
+                  "changed_pixels", "raw_bytes", "data_bytes"):
             setattr(t, k, getattr(t, k) + getattr(s, k))
         t.seconds += s.seconds
         t.frame = s.frame
+        t.packet_size = s.packet_size
 
 
 def _hello_or_none(ptype: int, payload: bytes) -> P.Hello | None:
@@ -599,9 +613,10 @@ def _hello_or_none(ptype: int, payload: bytes) -> P.Hello | None:
 
 def _open(url: str, baudrate: int, timeout: float):
     """serial_for_url with read and write timeouts (rfc2217:// has no write timeout:
-    there TCP's own buffering bounds a write)."""
+    there TCP's own buffering bounds a write).  A blocked write gives up after at most
+    0.25 s, so a stalled port does not stretch the progress bound much."""
     import serial
-    extra = {} if url.lower().startswith("rfc2217://") else {"write_timeout": timeout}
+    extra = {} if url.lower().startswith("rfc2217://") else {"write_timeout": min(timeout, 0.25)}
     try:
         return serial.serial_for_url(url, baudrate=baudrate, timeout=_POLL, **extra)
     except ValueError as e:

@@ -169,11 +169,6 @@ class Emulator:
             self.save_png(self.snapshot)
         self.write_stats()
 
-    def panel_rgb565(self) -> np.ndarray:
-        """The panel as the host addresses it (width x height in the device's MADCTL)."""
-        c = self.config
-        return self.lcd.view_rgb565(c.width, c.height, c.x_offset, c.y_offset)
-
     def save_png(self, path: Path) -> None:
         """Write the panel picture atomically (tmp file + rename)."""
         from PIL import Image
