@@ -92,7 +92,9 @@ def flash_command(args: argparse.Namespace) -> int:
         return _fail("interrupted", 1)
     except Exception as e:  # noqa: BLE001 - the CLI reports, never a traceback
         from rasterjit.scene import SceneError
-        from .display import FrameError
+        from .display import FrameError, LinkError
+        if isinstance(e, LinkError):   # the link or the device failed, whatever the user gave
+            return _fail(str(e), 1)
         return _fail(str(e), 2 if isinstance(e, (SceneError, FrameError, ValueError)) and
                      not isinstance(e, RuntimeError) else 1)
 
@@ -185,6 +187,11 @@ def _add_emulate(subparsers: Any) -> None:
     p.add_argument("--stats-json", metavar="PATH", help="rewrite device counters at every end of frame and at exit")
     p.add_argument("--corrupt", type=_probability, default=0.0, help="probability a received byte is corrupted")
     p.add_argument("--drop", type=_probability, default=0.0, help="probability a received byte is dropped")
+    p.add_argument("--duplicate", type=_probability, default=0.0, help="probability a received byte arrives twice")
+    p.add_argument("--garbage", type=_probability, default=0.0,
+                   help="probability per received byte that a burst of 1-32 random bytes comes before it")
+    p.add_argument("--both-ways", action="store_true",
+                   help="the same byte faults (corrupt, drop, duplicate, garbage) on the device's answers")
     p.add_argument("--reset-prob", type=_probability, default=0.0, help="probability of a reset per received packet")
     p.add_argument("--reset-after", default="", metavar="N[,N...]",
                    help="reset once the device has received N packets (comma list)")
@@ -225,7 +232,9 @@ def _emulate_config(args: argparse.Namespace) -> None:
     probe.view6(w, h, xo, yo)   # raises ValueError naming the problem if it leaves the GRAM
     args.device_config = DeviceConfig(width=w, height=h, madctl=madctl, x_offset=xo, y_offset=yo,
                                       max_payload=args.max_payload, credits=args.credits)
-    args.faults = FaultConfig(corrupt=args.corrupt, drop=args.drop, reset_prob=args.reset_prob,
+    byte_faults = dict(corrupt=args.corrupt, drop=args.drop, duplicate=args.duplicate, garbage=args.garbage)
+    answers = {f"answer_{k}": v for k, v in byte_faults.items()} if args.both_ways else {}
+    args.faults = FaultConfig(**byte_faults, **answers, reset_prob=args.reset_prob,
                               reset_after=_counts(args.reset_after), stall_prob=args.stall_prob,
                               stall_ms=args.stall_ms, seed=args.seed)
     if args.tcp:

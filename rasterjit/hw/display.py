@@ -134,7 +134,8 @@ def best_packet_size(p: float, largest: int) -> int:
         return largest
     q = -math.log1p(-min(p, 0.5))
     n = (-FRAMING + math.sqrt(FRAMING * FRAMING + 4 * FRAMING / q)) / 2   # d/dn of the log = 0
-    return max(smallest, min(largest, int(n) + P.RECT_HEADER))
+    n = max((int(n), int(n) + 1), key=lambda k: math.log(k / (k + FRAMING)) - q * (k + FRAMING)) if n >= 1 else 1
+    return max(smallest, min(largest, n + P.RECT_HEADER))
 
 
 class _ErrorRate:
@@ -163,9 +164,11 @@ class _ErrorRate:
 
 class _Rtt:
     """Round-trip estimate and retransmission timeout (RFC 6298: SRTT + 4 RTTVAR, Karn's
-    rule, doubling on each expiry until something new is acknowledged)."""
+    rule, doubling on each expiry until something new is acknowledged), at most ``cap``
+    so that several tries fit in the progress timeout."""
 
-    def __init__(self) -> None:
+    def __init__(self, cap: float = RTO_MAX) -> None:
+        self.cap = cap
         self.srtt: float | None = None
         self.rttvar = 0.0
         self.backoff = 1
@@ -180,10 +183,10 @@ class _Rtt:
     @property
     def rto(self) -> float:
         base = RTO_FIRST if self.srtt is None else self.srtt + max(0.002, 4 * self.rttvar)
-        return min(RTO_MAX, max(RTO_MIN, base) * self.backoff)
+        return min(self.cap, max(RTO_MIN, base) * self.backoff)
 
     def expired(self) -> None:
-        if self.rto < RTO_MAX:
+        if self.rto < self.cap:
             self.backoff *= 2
 
     def progressed(self) -> None:
@@ -202,6 +205,7 @@ class _Inflight:
     order: int = 0            # the number of its latest transmission
     sent_at: float = 0.0      # when that transmission was written
     tries: int = 0
+    probe: bool = False       # an EOF sent to learn whether the frame is done
 
 
 @dataclass
@@ -240,7 +244,7 @@ class Display:
         self._last_done: int | None = None
         self._done = False
         self._outstanding: deque[_Out] = deque()
-        self._rtt = _Rtt()
+        self._rtt = _Rtt(cap=min(RTO_MAX, max(RTO_MIN, timeout / 8)))
         self._errors = _ErrorRate()
         self._synced = False
         self._acked_since_reset = True
@@ -396,6 +400,7 @@ class Display:
         retx: list[int] = []
         eof: list[bytes] = [struct.pack("<I", self._frame_id)]   # emptied once it is sent
         self._done = False
+        self._probing = False
         self._timer_from = time.monotonic()
         while True:
             if not inflight and (eof or len(plan)):
@@ -415,12 +420,10 @@ class Display:
             now = time.monotonic()
             if now >= self._timer_from + self._rtt.rto:   # RFC 6298 5.4-5.6
                 stats.timeouts += 1
-                if inflight:            # resend the oldest; its answer writes off the rest
-                    oldest = min(inflight, key=lambda q: (q - self._next_seq) & 0xFFFF)
-                    if oldest not in retx:
-                        retx.insert(0, oldest)
-                else:                   # all acknowledged, no end-of-frame yet: probe with the EOF
-                    self._probe(stats)
+                if inflight:
+                    self._expired(inflight, retx, now)
+                else:                   # all acknowledged, no end-of-frame yet: a fresh EOF
+                    self._new_eof(eof, stats, probe=True)
                 self._rtt.expired()
                 self._timer_from = now
 
@@ -440,6 +443,12 @@ class Display:
                 retx.remove(seq)
             elif self._fits(seq, inflight):
                 retx.remove(seq)
+                if self._too_long(item):
+                    # too long for the line as it is now: resend its first rows, the rest as new packets
+                    item.payload = plan.resplit(item.payload, self.packet_size)
+                    item.wire = P.frame(P.build_body(P.T_RECT, seq, item.payload))
+                    if not eof:         # the EOF is out: a new one, after the new packets
+                        self._new_eof(eof, stats)
                 out.append(self._send(seq, item, stats))
         if out:
             self._write(b"".join(out))
@@ -448,13 +457,21 @@ class Display:
                 if abs(plan.max_payload - self.packet_size) * 8 > plan.max_payload:
                     plan.recut(self.packet_size)   # the error rate moved: re-cut what is left
                 ptype, payload = P.T_RECT, plan.take()
+            elif any(self._too_long(i) for i in inflight.values()):
+                break   # the EOF waits: a packet in flight may still be cut up into new ones
             else:
                 ptype, payload = P.T_EOF, eof.pop()
             seq = self._next_seq
             self._next_seq = (seq + 1) & 0xFFFF
-            item = _Inflight(ptype, payload, P.frame(P.build_body(ptype, seq, payload)))
+            item = _Inflight(ptype, payload, P.frame(P.build_body(ptype, seq, payload)),
+                             probe=ptype == P.T_EOF and self._probing)
             inflight[seq] = item
             self._write(self._send(seq, item, stats))
+
+    def _too_long(self, item: _Inflight) -> bool:
+        """A RECT in flight that the line's error rate now makes too long to send again as
+        it is (re-cut before the EOF goes: every packet of a frame precedes its EOF)."""
+        return item.ptype == P.T_RECT and len(item.payload) * 4 > self.packet_size * 5
 
     def _fits(self, seq: int, inflight: dict[int, _Inflight]) -> bool:
         """Whether ``seq`` is less than ``window`` ahead of the oldest unacknowledged packet."""
@@ -475,15 +492,37 @@ class Display:
         stats.packets += 1
         return item.wire
 
-    def _probe(self, stats: FrameStats) -> None:
-        """Every packet is acknowledged but no ACK said the frame is done: send the EOF
-        again; the device answers a duplicate with its current state (PROTOCOL 5.1)."""
-        seq = (self._next_seq - 1) & 0xFFFF
-        wire = P.frame(P.build_body(P.T_EOF, seq, struct.pack("<I", self._frame_id)))
-        stats.retransmits += 1
-        stats.packets += 1
-        stats.wire_bytes += len(wire)
-        self._write(wire)
+    def _new_eof(self, eof: list[bytes], stats: FrameStats, probe: bool = False) -> None:
+        """Queue an EOF under a new frame id and sequence number.  It supersedes the one
+        already sent (a device keeps one pending EOF, PROTOCOL 5.2) when packets were
+        re-cut after it, or probes a device that acknowledged everything but never said
+        the frame is done; a probe's acknowledgement is no progress."""
+        self._frame_id = stats.frame = self._new_frame_id()
+        self._done = False
+        eof[:] = [struct.pack("<I", self._frame_id)]
+        self._probing = probe
+        stats.retransmits += probe
+
+    def _expired(self, inflight: dict[int, _Inflight], retx: list[int], now: float) -> None:
+        """The RTO expired with no answer: every transmission older than the RTO drew none.
+        On a line that loses bytes to noise rather than to congestion each of them is as
+        good as lost, so all go again at once (the oldest first) and count as losses in
+        the error rate, which shrinks the packets that follow."""
+        rto = self._rtt.rto
+        keep: deque[_Out] = deque()
+        for o in self._outstanding:
+            item = inflight.get(o.seq)
+            if now - o.sent_at < rto * 0.99:
+                keep.append(o)
+            elif item is not None and item.order == o.order:
+                self._errors.record(o.nbytes, True)
+                if o.seq not in retx:
+                    retx.append(o.seq)
+        self._outstanding = keep
+        oldest = min(inflight, key=lambda q: (q - self._next_seq) & 0xFFFF)
+        if oldest not in retx and inflight[oldest].order not in {o.order for o in keep}:
+            retx.insert(0, oldest)
+        self._adapt_packet_size()
 
     def _on_response(self, ptype: int, payload: bytes, inflight, retx, stats: FrameStats) -> None:
         """Handle one packet from the device."""
@@ -501,6 +540,7 @@ class Display:
         if ack.boot_id != self.hello.boot_id:
             raise _Reset()
         now = time.monotonic()
+        self._rtt.progressed()      # the device answers: losses are noise, not a dead line; no backoff
         if ptype == P.T_NAK:
             stats.naks += 1
             self._check_rejection(ack, inflight)
@@ -514,7 +554,6 @@ class Display:
         if self._drop_acked(ack, inflight, stats):
             self._progress_at = self._timer_from = now   # progress restarts the timer (RFC 6298 5.3)
             self._acked_since_reset = True
-            self._rtt.progressed()
         damaged = ptype == P.T_NAK and ack.extra <= 3
         self._answered(None if damaged else ack.seq, inflight, retx, now)
 
@@ -525,11 +564,13 @@ class Display:
 
     def _drop_acked(self, ack: P.Ack, inflight, stats: FrameStats) -> bool:
         done = [s for s in inflight if ack.received(s)]
+        progress = False
         for s in done:
             item = inflight.pop(s)
+            progress |= not item.probe
             if item.ptype == P.T_RECT:
                 stats.data_bytes += len(item.payload) - P.RECT_HEADER
-        return bool(done)
+        return progress
 
     def _answered(self, seq: int | None, inflight, retx: list[int], now: float) -> None:
         """Match an answer to the transmission it answers (the link is FIFO, one answer per

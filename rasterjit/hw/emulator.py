@@ -30,15 +30,29 @@ __all__ = ["FaultConfig", "Emulator", "Pacer", "Faults"]
 
 @dataclass
 class FaultConfig:
-    """Fault injection on the received bytes (probabilities per byte / per frame)."""
+    """Fault injection: on the bytes the device receives (probabilities per byte, per
+    packet for resets and stalls) and, ``answer_*``, on the bytes it sends back."""
 
     corrupt: float = 0.0
     drop: float = 0.0
+    duplicate: float = 0.0              # a byte arrives twice
+    garbage: float = 0.0                # per byte: a burst of 1..32 random bytes is inserted before it
     reset_prob: float = 0.0
     reset_after: tuple[int, ...] = ()   # reset once the device has seen this many frames
     stall_prob: float = 0.0
     stall_ms: float = 200.0
+    answer_corrupt: float = 0.0
+    answer_drop: float = 0.0
+    answer_duplicate: float = 0.0
+    answer_garbage: float = 0.0
     seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("corrupt", "drop", "duplicate", "garbage", "reset_prob", "stall_prob", "answer_corrupt",
+                     "answer_drop", "answer_duplicate", "answer_garbage"):
+            v = getattr(self, name)
+            if not 0.0 <= v <= 1.0:
+                raise ValueError(f"fault probability {name} must be between 0 and 1, got {v}")
 
 
 class Pacer:
@@ -77,31 +91,26 @@ SPIN = 0.00015   # seconds of a pacing delay spent spinning instead of sleeping
 
 
 class Faults:
-    """Applies :class:`FaultConfig` to received chunks; counts what it did."""
+    """Applies :class:`FaultConfig` to received chunks and to the answers; counts what it did."""
 
     def __init__(self, cfg: FaultConfig) -> None:
         self.cfg = cfg
         self.rng = np.random.default_rng(cfg.seed)
-        self.counts = {"corrupted": 0, "dropped": 0, "resets": 0, "stalls": 0}
+        self.answer_rng = np.random.default_rng([cfg.seed, 1])   # its own stream: answers do not shift the rest
+        kinds = ("corrupted", "dropped", "duplicated", "garbage_bursts")
+        self.counts = {**{k: 0 for k in kinds}, "resets": 0, "stalls": 0, **{"answer_" + k: 0 for k in kinds}}
         self._resets_left = sorted(cfg.reset_after)
 
     def mangle(self, data: bytes) -> bytes:
-        """Corrupt and drop bytes of ``data``."""
+        """Corrupt, drop, duplicate bytes of ``data`` and insert garbage (host to device)."""
         c = self.cfg
-        if not (c.corrupt or c.drop) or not data:
-            return data
-        a = np.frombuffer(data, np.uint8).copy()
-        if c.corrupt:
-            hit = self.rng.random(a.size) < c.corrupt
-            k = int(hit.sum())
-            if k:
-                a[hit] ^= self.rng.integers(1, 256, k, dtype=np.uint8)
-                self.counts["corrupted"] += k
-        if c.drop:
-            keep = self.rng.random(a.size) >= c.drop
-            self.counts["dropped"] += int(a.size - keep.sum())
-            a = a[keep]
-        return a.tobytes()
+        return _mangle(data, self.rng, c.corrupt, c.drop, c.duplicate, c.garbage, self.counts, "")
+
+    def mangle_answer(self, data: bytes) -> bytes:
+        """The same faults on the device's answers (device to host)."""
+        c = self.cfg
+        return _mangle(data, self.answer_rng, c.answer_corrupt, c.answer_drop, c.answer_duplicate,
+                       c.answer_garbage, self.counts, "answer_")
 
     def should_reset(self, frames_seen: int, new_frames: int) -> bool:
         """Whether the device resets now (after ``new_frames`` more frames arrived)."""
@@ -158,10 +167,11 @@ class Emulator:
         self._out += data
 
     def _flush(self) -> None:
-        """Send the device's answers to the last chunk in one write."""
+        """Send the device's answers to the last chunk in one write (through the answer faults)."""
         if self._out:
-            data, self._out = bytes(self._out), bytearray()
-            self._write(data)
+            data, self._out = self.faults.mangle_answer(bytes(self._out)), bytearray()
+            if data:
+                self._write(data)
 
     # -- device events ---------------------------------------------------------
     def _frame_done(self, frame_id: int) -> None:
@@ -289,6 +299,37 @@ class Emulator:
         finally:
             self._write = lambda b: None
             conn.close()
+
+
+def _mangle(data: bytes, rng: np.random.Generator, corrupt: float, drop: float, duplicate: float,
+            garbage: float, counts: dict[str, int], prefix: str) -> bytes:
+    """``data`` with each byte corrupted (XOR a random non-zero value), dropped or doubled
+    with the given probabilities, and bursts of 1..32 random bytes inserted."""
+    if not (corrupt or drop or duplicate or garbage) or not data:
+        return data
+    a = np.frombuffer(data, np.uint8).copy()
+    if corrupt:
+        hit = rng.random(a.size) < corrupt
+        k = int(hit.sum())
+        if k:
+            a[hit] ^= rng.integers(1, 256, k, dtype=np.uint8)
+            counts[prefix + "corrupted"] += k
+    if drop:
+        keep = rng.random(a.size) >= drop
+        counts[prefix + "dropped"] += int(a.size - keep.sum())
+        a = a[keep]
+    if duplicate and a.size:
+        twice = rng.random(a.size) < duplicate
+        counts[prefix + "duplicated"] += int(twice.sum())
+        a = np.repeat(a, 1 + twice.astype(np.intp))
+    if garbage and a.size:
+        at = np.flatnonzero(rng.random(a.size) < garbage)
+        if at.size:
+            counts[prefix + "garbage_bursts"] += int(at.size)
+            parts = np.split(a, at)
+            bursts = [rng.integers(0, 256, int(rng.integers(1, 33)), dtype=np.uint8) for _ in at]
+            a = np.concatenate([parts[0]] + [x for pair in zip(bursts, parts[1:]) for x in pair])
+    return a.tobytes()
 
 
 def _warm_up_decoder() -> None:

@@ -172,6 +172,26 @@ class FramePlan:
         self._next = 0
 
 
+    def resplit(self, payload: bytes, max_payload: int) -> bytes:
+        """A RECT ``payload`` already sent, re-coded for ``max_payload``: returns the payload
+        of its first rows (to go again under the old sequence number); the rest go first
+        among the payloads still to take.  Safe on the device: a RECT writes this frame's
+        pixels, so a window written twice holds the same picture."""
+        x, y, w, h, _ = P.parse_rect_header(payload)
+        max_data = max_payload - P.RECT_HEADER
+        blocks = _column_blocks(np.array([[x, y, w, h]], np.int64), max_data // 2)
+        code, strips = code_blocks(self.frame, blocks, max_data, self.allow_qoi)
+        first = strips[0].tolist()
+        rest = strips[1:].copy()
+        left = self.strips[self._next:].copy()
+        left[:, 5] += code.shape[0]
+        self.code = np.concatenate((code, self.code))
+        self.strips = np.ascontiguousarray(np.concatenate((rest, left)))
+        self._next = 0
+        fx, fy, fw, fh, coding, off, nbytes = first
+        return P.rect_payload(fx, fy, fw, fh, coding, code[off:off + nbytes].tobytes())
+
+
 @njit(cache=True)
 def _join_strips(blocks):
     """Blocks ``(x, y, w, h)`` with each one that continues the previous one downwards
