@@ -1,4 +1,5 @@
-"""Link benchmark (issue 3): bytes on the wire per frame and achieved fps at 921600 baud.
+"""Link benchmark (issues 3, 14): bytes on the wire per frame, achieved fps at 921600 baud,
+and goodput on a noisy line.
 
     python bench/link/bench_link.py [--frames 36] [--baud 921600] [--out bench/results]
 
@@ -9,6 +10,10 @@ Part 2, timed: an emulator process paced at --baud receives the same animations
 through Display.show over a pty (each timed loop follows one untimed loop);
 achieved fps is set beside the link's bound for the bytes actually sent,
 (baud / 10) / bytes per frame, in the same run.
+Part 3, timed: the light orbit through an emulator whose line corrupts and drops
+bytes (each at half the byte error rate p, in both directions); goodput (pixel-data
+bytes delivered a second) beside the bound that retransmission alone allows,
+max over n of n / (n + h) (1 - p) ** (n + h) of the line (PROTOCOL section 7.4).
 """
 from __future__ import annotations
 
@@ -35,7 +40,7 @@ from host import wait_quiet  # noqa: E402  (bench/host.py)
 from rasterjit.hw import Display  # noqa: E402
 from rasterjit.hw import protocol as P  # noqa: E402
 from rasterjit.hw.cli import orbit_scenes  # noqa: E402
-from rasterjit.hw.display import plan_frame, wire_size  # noqa: E402
+from rasterjit.hw.display import FRAMING, plan_frame, wire_size  # noqa: E402
 from rasterjit.scene import Cube  # noqa: E402
 
 PACKET = 1024   # the emulator's and the firmware's max payload
@@ -91,9 +96,9 @@ def byte_counts(anims: dict[str, list[np.ndarray]]) -> dict:
     return res
 
 
-def start_emulator(baud: int) -> tuple[subprocess.Popen, str]:
-    proc = subprocess.Popen([sys.executable, "-m", "rasterjit.hw.cli", "emulate", "--pty", "--baud", str(baud)],
-                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+def start_emulator(baud: int, *faults: str) -> tuple[subprocess.Popen, str]:
+    proc = subprocess.Popen([sys.executable, "-m", "rasterjit.hw.cli", "emulate", "--pty", "--baud", str(baud),
+                             *faults], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     ready, _, _ = select.select([proc.stdout], [], [], 60)
     if not ready:
         proc.kill()
@@ -137,6 +142,49 @@ def timed_runs(anims: dict[str, list[np.ndarray]], baud: int, repeats: int, codi
     return res
 
 
+ERROR_RATES = (0.0, 0.001, 0.003, 0.01, 0.03)
+
+
+def goodput_bound(p: float, max_data: int = PACKET - P.RECT_HEADER) -> float:
+    """max over n <= max_data of n / (n + h) (1 - p) ** (n + h): the share of the line that
+    pixel data can have when a packet is lost whenever one of its bytes is (issue 14)."""
+    n = np.arange(1, max_data + 1, dtype=float)
+    return float((n / (n + FRAMING) * (1 - p) ** (n + FRAMING)).max())
+
+
+def noisy_runs(frames: list[np.ndarray], baud: int, rates=ERROR_RATES, seed: int = 1) -> dict:
+    """The animation looped twice (the second timed) through an emulator that corrupts
+    and drops bytes, each at p / 2, in both directions; one emulator a rate."""
+    res = {}
+    for p in rates:
+        proc, url = start_emulator(baud, "--corrupt", str(p / 2), "--drop", str(p / 2), "--both-ways",
+                                   "--seed", str(seed))
+        try:
+            with Display(url, baudrate=baud, timeout=10) as disp:
+                for f in frames:             # untimed: the first, whole frame and the packet size settling
+                    disp.show(f)
+                t0 = time.monotonic()
+                stats = [disp.show(f) for f in frames]
+                elapsed = time.monotonic() - t0
+        finally:
+            proc.terminate()
+            proc.wait(10)
+        data = sum(s.data_bytes for s in stats)
+        res[str(p)] = {"p": p, "fps": len(frames) / elapsed, "goodput": data / elapsed,
+                       "goodput_share": data / elapsed / (baud / 10), "bound": goodput_bound(p),
+                       "data_bytes_per_frame": data / len(frames),
+                       "wire_bytes_per_frame": sum(s.wire_bytes for s in stats) / len(frames),
+                       "retransmits": sum(s.retransmits for s in stats),
+                       "timeouts": sum(s.timeouts for s in stats),
+                       "packet_size_end": stats[-1].packet_size}
+    clean = res[str(rates[0])]
+    for r in res.values():
+        r["goodput_over_clean"] = r["goodput"] / clean["goodput"]
+        r["bound_over_clean"] = r["bound"] / clean["bound"]
+        r["over_bound"] = r["goodput_over_clean"] / r["bound_over_clean"]
+    return res
+
+
 def markdown(result: dict) -> str:
     b, t, traw = result["bytes"], result["timed"], result.get("timed_raw", {})
     lines = ["# Link benchmark (issue 3)", "",
@@ -165,7 +213,34 @@ def markdown(result: dict) -> str:
               "waiting for the device's end-of-frame report); the bound counts only the host-to-device "
               "bytes of the same frames at baud/10 bytes a second. A raw 160x128 frame alone takes "
               f"{40960 / (result['baud'] / 10):.3f} s at this baud.", ""]
+    if "noisy" in result:
+        lines += _noisy_markdown(result)
     return "\n".join(lines)
+
+
+def _noisy_markdown(result: dict) -> list[str]:
+    n = result["noisy"]
+    lines = [f"## A noisy line: light orbit at {result['baud']} baud (issue 14)", "",
+             "Byte error rate p: each byte is corrupted with probability p/2 and dropped with "
+             "probability p/2, in both directions (`emulate --corrupt p/2 --drop p/2 --both-ways`). "
+             "Goodput counts the pixel-data bytes the device acknowledged, each once. The bound is what "
+             f"retransmission alone allows: max over n of n/(n+h) (1-p)^(n+h), h = {FRAMING} bytes of "
+             "framing and header a packet, n <= 1015 data bytes; it is a share of the line, and "
+             "\"bound / clean\" is the same relative to p = 0. \"Goodput / clean\" over \"bound / clean\" "
+             "is the share of what the bound lets survive that the host keeps (goal: >= 90 % up to 1 %).", "",
+             "| p | fps | goodput B/s | share of line | bound | goodput / clean | bound / clean | "
+             "kept / bound | packet size at end | retransmits | RTO expiries |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in n.values():
+        goal = "" if r["p"] > 0.01 else (" met" if r["over_bound"] >= 0.9 else " MISSED")
+        lines.append(f"| {100 * r['p']:g} % | {r['fps']:.1f} | {r['goodput']:.0f} | {100 * r['goodput_share']:.1f} % | "
+                     f"{100 * r['bound']:.1f} % | {100 * r['goodput_over_clean']:.1f} % | "
+                     f"{100 * r['bound_over_clean']:.1f} % | {100 * r['over_bound']:.1f} %{goal} | "
+                     f"{r['packet_size_end']} | {r['retransmits']} | {r['timeouts']} |")
+    lines += ["", f"One run a rate, {result['frames']} frames timed after one untimed loop, emulator seed 1. "
+              "The machine was shared with other jobs during the run (2 cores), so the fps are noisier "
+              "than the byte counts.", ""]
+    return lines
 
 
 def _shares(result: dict) -> str:
@@ -181,6 +256,9 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--out", default=str(ROOT / "bench" / "results"))
     ap.add_argument("--skip-raw", action="store_true", help="skip the (slow) raw-coding timed run")
+    ap.add_argument("--skip-noisy", action="store_true", help="skip the noisy-line runs (part 3)")
+    ap.add_argument("--rates", default=",".join(str(p) for p in ERROR_RATES),
+                    help="byte error rates of part 3, comma list, the first the clean reference")
     ap.add_argument("--wait-quiet", type=float, default=0.0, metavar="S",
                     help="before each timed run wait up to S seconds for other processes to use <10 %% CPU")
     args = ap.parse_args(argv)
@@ -192,6 +270,10 @@ def main(argv=None) -> int:
     if not args.skip_raw:
         few = {k: v[:6] for k, v in anims.items()}
         result["timed_raw"] = timed_runs(few, args.baud, 1, "raw", args.wait_quiet)
+    if not args.skip_noisy:
+        if args.wait_quiet > 0:
+            wait_quiet([args.wait_quiet])
+        result["noisy"] = noisy_runs(anims["light_orbit"], args.baud, tuple(float(p) for p in args.rates.split(",")))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "link.json").write_text(json.dumps(result, indent=1))

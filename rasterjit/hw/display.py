@@ -38,6 +38,7 @@ FRAMING = 18         # bytes a RECT packet costs besides its pixel data: COBS co
 ANSWER = 26          # wire bytes of an ACK or NAK (17-byte payload, 7 bytes of body, COBS, delimiter)
 MIN_PACKET = 24      # the smallest RECT payload the packet size adapts down to (15 data bytes)
 RTO_MIN, RTO_MAX, RTO_FIRST = 0.02, 1.0, 0.25   # retransmission timeout bounds, s (PROTOCOL 7.3)
+PTO_MIN = 0.002      # shortest wait for an answer on a lossy line, s
 SYNC_RETRY = 0.25    # longest wait for a HELLO before SYNC is sent again, s
 MAX_RESETS = 8       # device resets in a row, with no packet acknowledged between, before giving up
 MAX_SIDE = 4096      # the largest panel side this host renders for
@@ -412,13 +413,13 @@ class Display:
             give_up = self._progress_at + self.timeout
             if now >= give_up:
                 raise LinkTimeout(self._stuck(inflight, stats))
-            timer = self._timer_from + self._rtt.rto
+            timer = self._timer_from + self._wait()
             for ptype, _, payload in self._receive(min(timer, give_up)):
                 self._on_response(ptype, payload, inflight, retx, stats)
             if self._done and not eof and not len(plan):
                 return
             now = time.monotonic()
-            if now >= self._timer_from + self._rtt.rto:   # RFC 6298 5.4-5.6
+            if now >= self._timer_from + self._wait():   # RFC 6298 5.4-5.6
                 stats.timeouts += 1
                 if inflight:
                     self._expired(inflight, retx, now)
@@ -467,7 +468,6 @@ class Display:
                              probe=ptype == P.T_EOF and self._probing)
             inflight[seq] = item
             self._write(self._send(seq, item, stats))
-
     def _too_long(self, item: _Inflight) -> bool:
         """A RECT in flight that the line's error rate now makes too long to send again as
         it is (re-cut before the EOF goes: every packet of a frame precedes its EOF)."""
@@ -503,12 +503,22 @@ class Display:
         self._probing = probe
         stats.retransmits += probe
 
+    def _wait(self) -> float:
+        """How long to wait for an answer before resending: the RTO; on a line that is
+        losing packets (the measured error rate is not ~0), the round trip with margin
+        (2 SRTT, as TCP's tail-loss probe), since waiting out an RTO in silence there
+        leaves the line idle while an answer was most likely lost."""
+        rtt = self._rtt
+        if rtt.srtt is not None and self._errors.rate() > 1e-4:
+            return min(rtt.rto, max(PTO_MIN, 2 * rtt.srtt) * rtt.backoff)
+        return rtt.rto
+
     def _expired(self, inflight: dict[int, _Inflight], retx: list[int], now: float) -> None:
         """The RTO expired with no answer: every transmission older than the RTO drew none.
         On a line that loses bytes to noise rather than to congestion each of them is as
         good as lost, so all go again at once (the oldest first) and count as losses in
         the error rate, which shrinks the packets that follow."""
-        rto = self._rtt.rto
+        rto = self._wait()
         keep: deque[_Out] = deque()
         for o in self._outstanding:
             item = inflight.get(o.seq)

@@ -50,6 +50,7 @@ class SimLine:
         self.latency = latency
         self.faults = Faults(faults or FaultConfig())
         self.timeout = 0.01
+        self.buffer = 8192          # bytes the device side buffers while it does not read
         self.device = None
         self.on_reset: Callable[[], None] | None = None
         self.blackout: Callable[[float], bool] = lambda t: False   # host-to-device bytes lost while True
@@ -79,6 +80,8 @@ class SimLine:
         if self.blackout(t):
             return len(data)
         data = self.faults.mangle(bytes(data))
+        room = self.buffer - sum(len(d) for _, d in self._to_dev)
+        data = data[:max(0, room)]   # a full receive buffer (a stalled device) loses the rest
         pos = 0
         while pos < len(data):   # each frame arrives when its last byte is in
             z = data.find(b"\x00", pos)
