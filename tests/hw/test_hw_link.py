@@ -1,8 +1,12 @@
 """Host driver against a real emulator process: lossless, faults, resets, timeouts."""
 from __future__ import annotations
 
+import os
 import socket
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -228,3 +232,69 @@ def test_rfc2217_url_through_pyserials_port_manager(emulator):
         t.join(5)
         srv.close()
         port.close()
+
+
+def test_one_percent_corrupted_and_dropped_both_ways_through_the_emulator(emulator):
+    """Issue 14: with 1 % corrupted and 1 % dropped bytes in both directions every frame is exact."""
+    emu = emulator("--pty", "--corrupt", "0.01", "--drop", "0.01", "--both-ways", "--seed", "5")
+    base = gradient_frame(seed=13)
+    with Display(emu.url, timeout=10) as disp:
+        for i in range(6):
+            f = moving_square(i, base)
+            disp.show(f)
+            assert np.array_equal(emu.panel(), f), f"frame {i} differs on the panel"
+        assert disp.packet_size < 1024
+    faults = emu.stats()["faults"]
+    assert faults["answer_corrupted"] > 0 and faults["answer_dropped"] > 0
+
+
+def _bad_hello_server(**fields):
+    """A TCP 'board' that answers SYNC with a HELLO carrying ``fields``."""
+    import threading
+
+    from rasterjit.hw import protocol as P
+
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(1)
+
+    def serve() -> None:
+        conn, _ = srv.accept()
+        conn.settimeout(5)
+        splitter = P.FrameSplitter()
+        try:
+            while True:
+                data = conn.recv(4096)
+                if not data:
+                    return
+                for raw in splitter.feed(data):
+                    ptype, _, payload = P.parse_body(P.cobs_decode(raw))
+                    if ptype == P.T_SYNC:
+                        nonce, _ = P.parse_sync(payload)
+                        h = dict(version=1, flags=1, width=160, height=128, pixel_format=5, madctl=0x60,
+                                 x_offset=0, y_offset=0, max_payload=1024, credits=8, codings=3,
+                                 boot_id=9, nonce=nonce)
+                        h.update(fields)
+                        conn.sendall(P.frame(P.build_body(P.T_HELLO, 1, P.hello_payload(P.Hello(**h)))))
+        except OSError:
+            pass
+        finally:
+            conn.close()
+
+    threading.Thread(target=serve, daemon=True).start()
+    return srv
+
+
+@pytest.mark.parametrize("field, value", [("max_payload", 10), ("max_payload", 0), ("credits", 0), ("codings", 0)])
+def test_flash_exits_1_naming_the_field_for_a_hello_this_host_cannot_use(field, value):
+    srv = _bad_hello_server(**{field: value})
+    root = Path(__file__).resolve().parents[2]
+    try:
+        out = subprocess.run([sys.executable, "-m", "rasterjit.hw.cli", "flash", "demo", "--port",
+                              f"socket://127.0.0.1:{srv.getsockname()[1]}", "--timeout", "2", "--no-progress"],
+                             cwd=root, env={**os.environ, "PYTHONPATH": str(root)}, capture_output=True,
+                             text=True, timeout=120)
+    finally:
+        srv.close()
+    assert out.returncode == 1, out.stderr
+    assert f"{field} = {value}" in out.stderr and "Traceback" not in out.stderr
