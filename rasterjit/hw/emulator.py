@@ -161,9 +161,9 @@ class Emulator:
             from .cdevice import CDevice
             return CDevice(self.config, self.lcd, self._tx, on_frame=self._frame_done, boot_id=self._boot_id(),
                            library=self.firmware)
-        if core == "qemu":   # the ARM image in QEMU answers from its own thread, straight to the link
+        if core == "qemu":   # the ARM image in QEMU answers from its own thread, through the answer faults
             from .qemu import QemuCore
-            return QemuCore(self.config, self.lcd, lambda b: self._write(b), on_frame=self._frame_done,
+            return QemuCore(self.config, self.lcd, self._answer_now, on_frame=self._frame_done,
                             boot_id=self._boot_id(), image=self.firmware)
         raise ValueError(f"unknown device core {core!r} (choose python, c or qemu)")
 
@@ -172,6 +172,12 @@ class Emulator:
 
     def _tx(self, data: bytes) -> None:
         self._out += data
+
+    def _answer_now(self, data: bytes) -> None:
+        """Send answers as they come (the QEMU board's reader thread), through the answer faults."""
+        data = self.faults.mangle_answer(bytes(data))
+        if data:
+            self._write(data)
 
     def _flush(self) -> None:
         """Send the device's answers to the last chunk in one write (through the answer faults)."""
