@@ -378,3 +378,86 @@ def test_the_set_up_projection_is_the_seeds_bit_for_bit():
     expect = pl.to_screen(pl.perspective(pv, cam.D), cam.W, cam.H, cam.scale)
     got = np.array([ks.screen(x, y, z, float(cam.D), cam.scale, cam.W, cam.H) for x, y, z in pv])
     assert np.array_equal(got, expect)
+
+
+def test_row_bins_hold_each_rows_polygons_in_drawing_order():
+    """kernels.raster.bin_rows: row r's bin is every polygon f whose row range r0[f]:r1[f]
+    (clipped to the screen) holds r, in increasing f (the depth test's tie rule)."""
+    from rasterjit.kernels.raster import bin_rows
+    rng = np.random.default_rng(5)
+    H = 37
+    for n in (0, 1, 5, 300):
+        r0 = rng.integers(-10, H + 10, n)
+        r1 = r0 + rng.integers(-2, 25, n)
+        first, items = bin_rows(r0, r1, H)
+        assert first[0] == 0 and len(first) == H + 1
+        for row in range(H):
+            want = [f for f in range(n) if max(r0[f], 0) <= row < min(r1[f], H)]
+            assert list(items[first[row]:first[row + 1]]) == want, row
+
+
+def _polys(quads: np.ndarray, planes: np.ndarray, H: int) -> geometry.Polygons:
+    n = len(quads)
+    vx = np.ascontiguousarray(quads[:, :, 0].reshape(-1))
+    vy = np.ascontiguousarray(quads[:, :, 1].reshape(-1))
+    ymin, ymax = quads[:, :, 1].min(axis=1), quads[:, :, 1].max(axis=1)
+    r0 = np.clip(np.ceil(ymin - 0.5), 0, H).astype(np.int64)
+    r1 = np.clip(np.ceil(ymax - 0.5), 0, H).astype(np.int64)
+    return geometry.Polygons(vx, vy, np.arange(0, 4 * n + 1, 4, dtype=np.int64), r0, r1,
+                             np.ascontiguousarray(planes, dtype=np.float64), np.zeros(n, np.int64))
+
+
+def _ids_pass(polys: geometry.Polygons, H: int, W: int) -> np.ndarray:
+    """rasterize's face buffer (mode IDS, no shadows) for hand-made polygons."""
+    from rasterjit import kernels
+    g = geometry.build(rj.demo_scene())
+    face = np.empty((H, W), np.int16)
+    kernels.rasterize.serial(face, np.empty((H, W), np.bool_), np.empty((H, W)), polys, kernels.IDS,
+                             g.shading, kernels.NO_SHADOWS, g.shadows, g.boxes, g.grid, g.K,
+                             np.float64, 1)
+    return face
+
+
+def test_binned_depth_test_equals_every_polygon_on_every_row():
+    """The binned depth test (each row visits its bin) gives the face buffer of the simple
+    one that tries every polygon on every row (written here with the kernels' own span and
+    depth functions), on many small overlapping quads, some at exactly equal depth."""
+    from rasterjit.kernels.raster import depth_row, span_cols
+    rng = np.random.default_rng(11)
+    H, W = 29, 43
+    n = 200
+    c = rng.uniform(-5, [W + 5, H + 5], (n, 2))
+    half = rng.uniform(0.3, 6, (n, 2))
+    quads = np.stack([c + np.stack([sx * half[:, 0], sy * half[:, 1]], axis=1)
+                      for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))], axis=1)
+    planes = np.zeros((n, 3))
+    planes[:, 2] = rng.choice([1.0, 2.0, 3.0], n)          # many exact ties
+    planes[n // 2:, 0] = rng.uniform(-0.01, 0.01, n - n // 2)
+    p = _polys(quads, planes, H)
+    want = np.full((H, W), -1, np.int16)
+    for row in range(H):
+        yc = row + 0.5
+        best = np.zeros(W)
+        for f in range(n):
+            c0, c1 = span_cols(p.vx, p.vy, p.start, p.r0, p.r1, f, row, yc, W)
+            A, B = depth_row(p.plane, f, yc)
+            for col in range(c0, c1):
+                iz = A * (col + 0.5) + B
+                if iz > best[col]:
+                    best[col], want[row, col] = iz, f
+    face = _ids_pass(p, H, W)
+    assert (want >= 0).sum() > H * W // 2
+    np.testing.assert_array_equal(face, want)
+
+
+def test_at_equal_depth_the_earlier_polygon_wins():
+    """Two polygons on one plane overlapping: the first drawn shows where both cover, in
+    either order."""
+    H, W = 20, 30
+    a = np.array([[2.0, 2.0], [20.0, 2.0], [20.0, 15.0], [2.0, 15.0]])
+    b = a + [6.0, 3.0]
+    planes = np.array([[0.001, 0.002, 1.0]] * 2)
+    for first, second in ((a, b), (b, a)):
+        face = _ids_pass(_polys(np.stack([first, second]), planes, H), H, W)
+        assert (face[5:15, 8:20] == 0).all()
+        assert (face == 1).any() and (face == 0).any()

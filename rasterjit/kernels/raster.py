@@ -208,15 +208,43 @@ def shade_row(mode, rs, rf, n_runs, out, yc, vx, vy, start, plane, sp, ft):
 
 
 @njit(cache=CACHE, error_model=ERRORS)
-def _nearest_polygons(fr, izr, row, yc, vx, vy, start, r0, r1, plane, ft):
+def bin_rows(r0, r1, H):
+    """The polygons of every row, binned (the set-up/rasterize split of llvmpipe's binning, by
+    rows): row ``row`` may be covered by polygons ``items[first[row]:first[row + 1]]``, the
+    polygons f whose row range r0[f]:r1[f] (clipped to 0:H) holds it, in increasing f, so a
+    row visits only its own polygons and in drawing order (the depth test's tie rule)."""
+    n = len(r0)
+    first = np.zeros(H + 1, np.int64)
+    for f in range(n):
+        a = min(max(r0[f], 0), H)
+        b = min(max(r1[f], 0), H)
+        for row in range(a, b):
+            first[row + 1] += 1
+    for row in range(H):
+        first[row + 1] += first[row]
+    items = np.empty(first[H], np.int32)   # polygon indices fit the int32 index buffer
+    fill = first[:H].copy()
+    for f in range(n):
+        a = min(max(r0[f], 0), H)
+        b = min(max(r1[f], 0), H)
+        for row in range(a, b):
+            items[fill[row]] = f
+            fill[row] += 1
+    return first, items
+
+
+@njit(cache=CACHE, error_model=ERRORS)
+def _nearest_polygons(fr, izr, row, yc, vx, vy, start, r0, r1, plane, first, items, ft):
     """The depth test of one row: fr[col] = the polygon nearest the eye at the pixel centre
-    (largest 1/z_v; the first one drawn on a tie), -1 where none; izr its 1/z_v (0: none)."""
+    (largest 1/z_v; the first one drawn on a tie), -1 where none; izr its 1/z_v (0: none).
+    It visits the row's bin (items[first[row]:first[row + 1]], bin_rows), in drawing order."""
     W = len(fr)
     half = ft(0.5)
     for col in range(U(W)):
         fr[col] = -1
         izr[col] = 0.0
-    for f in range(len(r0)):
+    for k in range(first[row], first[row + 1]):
+        f = items[k]
         c0, c1 = span_cols(vx, vy, start, r0, r1, f, row, yc, W)
         if c0 >= c1:
             continue
@@ -229,12 +257,14 @@ def _nearest_polygons(fr, izr, row, yc, vx, vy, start, r0, r1, plane, ft):
 
 
 @njit(cache=CACHE, error_model=ERRORS)
-def _shadow_polygons_row(fr, shr, sr, row, yc, poly_id, spoly):
+def _shadow_polygons_row(fr, shr, sr, row, yc, poly_id, spoly, first, items):
     """Shadow polygons on the ground: visible ground pixels (polygon id 0) of the row inside
-    one receive no direct light (shade 0) and are marked in the shadow mask."""
+    one receive no direct light (shade 0) and are marked in the shadow mask; the row visits
+    its bin of shadow polygons (items[first[row]:first[row + 1]], bin_rows)."""
     svx, svy, sstart, sr0, sr1 = spoly.vx, spoly.vy, spoly.start, spoly.r0, spoly.r1
     W = len(fr)
-    for s in range(len(sr0)):
+    for k in range(first[row], first[row + 1]):
+        s = items[k]
         c0, c1 = span_cols(svx, svy, sstart, sr0, sr1, s, row, yc, W)
         for col in range(c0, c1):
             f = fr[col]
@@ -380,6 +410,12 @@ def rasterize(face, shadow, shade, polys, mode, sp, shadow_mode, spoly, boxes, g
     lo = np.full(nw, np.inf)
     hi = np.full(nw, -np.inf)
     half = ft(0.5)
+    # binning: each row visits only the polygons (and shadow polygons) whose rows hold it
+    first, items = bin_rows(r0, r1, H)
+    if shadow_mode == SHADOW_POLYGONS:
+        sfirst, sitems = bin_rows(spoly.r0, spoly.r1, H)
+    else:
+        sfirst, sitems = bin_rows(spoly.r0[:0], spoly.r1[:0], H)
     # each worker's row buffers (a few rows' worth: they stay in cache and never reach
     # malloc's mmap threshold, whose fresh pages cost a fault each), allocated once a call;
     # face and shadow rows are copied out whole
@@ -400,14 +436,14 @@ def rasterize(face, shadow, shade, polys, mode, sp, shadow_mode, spoly, boxes, g
         b = -np.inf
         for row in range(t, H, nw):
             yc = ft(row) + half
-            _nearest_polygons(fr, izr, row, yc, vx, vy, start, r0, r1, plane, ft)
+            _nearest_polygons(fr, izr, row, yc, vx, vy, start, r0, r1, plane, first, items, ft)
             for col in range(W):
                 sr[col] = False
             if mode != IDS:
                 n_runs = row_runs(fr, rs, rf)
                 shade_row(mode, rs, rf, n_runs, shr, yc, vx, vy, start, plane, sp, ft)
                 if shadow_mode == SHADOW_POLYGONS:
-                    _shadow_polygons_row(fr, shr, sr, row, yc, poly_id, spoly)
+                    _shadow_polygons_row(fr, shr, sr, row, yc, poly_id, spoly, sfirst, sitems)
                 elif shadow_mode == SHADOW_RAYS:
                     _shadow_rays_row(fr, izr, shr, sr, yc, poly_id, K, sp, boxes, grid, ft)
                 a, b = _row_range(rs, rf, n_runs, shr, poly_id, K, a, b)
