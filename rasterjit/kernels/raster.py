@@ -348,13 +348,19 @@ def _row_range(rs, rf, n_runs, shr, poly_id, K, a, b):
     pixels.  A run of one polygon has one K, and K_c >= 0 (validated), so the products'
     extremes over the run are K_c times the run's extreme shades (rounding is monotone): the
     same values as multiplying every pixel out (shades are never NaN: shade_row clamps a
-    light on the surface to I_LIMIT)."""
-    for k in range(n_runs):
+    light on the surface to I_LIMIT).  Neighbouring runs of one object (a cube's faces)
+    share K, so they are taken as one stretch: min and max do not depend on grouping."""
+    k = 0
+    while k < n_runs:
         f = rf[k]
         if f < 0:
+            k += 1
             continue
-        g_lo, g_hi = _min_max(shr, rs[k], rs[k + 1])   # in shade's precision, as K_c shade
         pid = poly_id[f]
+        e = k + 1
+        while e < n_runs and rf[e] >= 0 and poly_id[rf[e]] == pid:
+            e += 1
+        g_lo, g_hi = _min_max(shr, rs[k], rs[e])   # in shade's precision, as K_c shade
         for c in range(3):
             v = K[pid, c] * g_lo
             if v < a:
@@ -362,6 +368,7 @@ def _row_range(rs, rf, n_runs, shr, poly_id, K, a, b):
             v = K[pid, c] * g_hi
             if v > b:
                 b = v
+        k = e
     return a, b
 
 
@@ -378,10 +385,18 @@ def copy_into(dst, d0, src, s0, n):
 
 @njit(cache=CACHE, error_model=ERRORS)
 def _store_surface(out, shr, rs, rf, n_runs):
-    """Copy the surface runs of a row buffer out (background runs are never read back)."""
-    for k in range(n_runs):
-        if rf[k] >= 0:
-            copy_into(out, rs[k], shr, rs[k], rs[k + 1] - rs[k])
+    """Copy the surface runs of a row buffer out (background runs are never read back),
+    each stretch of neighbouring surface runs in one copy."""
+    k = 0
+    while k < n_runs:
+        if rf[k] < 0:
+            k += 1
+            continue
+        e = k + 1
+        while e < n_runs and rf[e] >= 0:
+            e += 1
+        copy_into(out, rs[k], shr, rs[k], rs[e] - rs[k])
+        k = e
 
 
 @parallel_kernel(error_model=ERRORS)
