@@ -14,7 +14,6 @@ time, the least of the repeats, so it is steadier than the frame times on a busy
 from __future__ import annotations
 
 import argparse
-import math
 import statistics
 import time
 
@@ -79,22 +78,13 @@ def ray_table(cubes: list[int], repeat: int, n_rays: int = 20000) -> None:
 
 
 def grid_scene(n: int, width: int, height: int) -> rj.Scene:
-    """The demo scene with n cubes in a square grid over its ground."""
+    """The demo scene with n cubes in a square grid over its ground (bench.peers.grid_scene)
+    on a width x height screen."""
     import dataclasses
-    base = rj.demo_scene()
-    g = base.ground
-    m = math.ceil(math.sqrt(n))
-    pitch = g.size / m
-    side = min(100.0, 0.5 * pitch)
-    cubes = []
-    for i in range(n):
-        r, c = divmod(i, m)
-        x = g.center[0] - g.size / 2 + (c + 0.5) * pitch - side / 2
-        y = g.center[1] - g.size / 2 + (r + 0.5) * pitch - side / 2
-        k = ((0.8, 0.0, 0.0), (0.0, 0.7, 0.1), (0.1, 0.2, 0.8))[i % 3]
-        cubes.append(rj.Cube(corner=(x, y, 10.0), size=side, reflectivity=k))
-    return dataclasses.replace(base, cubes=tuple(cubes), axes=None, rays=None,
-                               screen=dataclasses.replace(base.screen, width=width, height=height))
+
+    from bench.peers import grid_scene as peers_grid_scene
+    s = peers_grid_scene(n, rj=rj)
+    return dataclasses.replace(s, screen=dataclasses.replace(s.screen, width=width, height=height))
 
 
 def _time(fn, repeat: int) -> tuple[float, object]:
