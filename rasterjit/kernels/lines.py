@@ -6,10 +6,16 @@ minor coordinate rounded from the exact line (the pixels integer Bresenham picks
 endpoints).  ``draw_lines_wu``: Xiaolin Wu's anti-aliased line: at every major-axis pixel
 the two pixels straddling the exact line share its coverage, blended over the image.
 
-The kernels run rows in parallel: the rows are dealt to workers as in every kernel
-(kernels._config.WORKERS: worker t has rows t, t + workers, ...), a worker draws only the
-pixels of its rows, and every pixel sees its segments in the serial order, so the picture
-is the same for any number of workers.
+The kernels run rows in parallel, in the one scheme of every kernel (kernels._config.WORKERS:
+rows dealt to ``workers`` workers, the count passed explicitly), dealt in bands of
+:data:`BAND` rows: band g (rows g BAND .. g BAND + BAND - 1) is worker g mod workers'.  A
+worker draws its bands one after the other, in each every segment that reaches it and of
+that segment only the run of major-axis pixels whose minor pixel can fall in the band
+(computed from the line's equation, so a worker walks about its share of the pixels, not
+all of them), and the band stays in cache while it is drawn.  A pixel's value is a closed
+form of its major-axis coordinate (no error term carried from the segment's start), so
+where the walk begins does not change it; every pixel sees its segments in the serial
+order; the picture is the same for any number of workers.
 
 Each segment is first clipped analytically to the screen (in floating point, before any
 conversion to an index), so endpoints at +-1e12 cost only the pixels on the screen, and no
@@ -21,7 +27,7 @@ import numpy as np
 from numba import njit, prange
 from numba import uint64 as U
 
-from ._config import CACHE, WORKERS, first_row, parallel_kernel
+from ._config import CACHE, ERRORS, WORKERS, parallel_kernel
 
 
 @njit(cache=CACHE, inline="always")
@@ -104,26 +110,25 @@ def _prepare(rgb, x0, y0, x1, y1, margin):
     return finite and lo <= hi, a0, b0, a1, b1, nm, x_major, lo, hi, m
 
 
-@njit(cache=CACHE)
+@njit(cache=CACHE, error_model=ERRORS)
 def _prepare_all(rgb, x0, y0, x1, y1, margin):
-    """:func:`_prepare` of every segment: ``kind[i]`` (0 off the screen, 1 x-major,
-    2 y-major) and ``seg[i] = (a0, b0, a1, nm, lo, hi, m)``."""
+    """:func:`_prepare` of every segment: ``seg[i] = (a0, b0, a1, nm, lo, hi, m, 1 / m)``,
+    ``kind[i]`` (0 off the screen, 1 x-major, 2 y-major) and ``rows[i] = (first, last)``,
+    the screen rows segment i can touch (a superset; (0, -1), none, when off the screen)."""
     n = len(x0)
     kind = np.zeros(n, np.int8)
-    seg = np.empty((n, 7))
+    seg = np.empty((n, 8))
+    rows = np.empty((n, 2), np.int64)
     for i in range(n):
         ok, a0, b0, a1, b1, nm, x_major, lo, hi, m = _prepare(rgb, x0[i], y0[i], x1[i], y1[i], margin)
+        rows[i, 0], rows[i, 1] = 0, -1
         if ok:
             kind[i] = 1 if x_major else 2
             seg[i, 0], seg[i, 1], seg[i, 2], seg[i, 3] = a0, b0, a1, nm
             seg[i, 4], seg[i, 5], seg[i, 6] = lo, hi, m
-    return kind, seg
-
-
-@njit(cache=CACHE, inline="always")
-def _unpack(kind, seg, i):
-    """Prepared segment i (see :func:`_prepare_all`): (a0, b0, a1, nm, lo, hi, m, x_major)."""
-    return seg[i, 0], seg[i, 1], seg[i, 2], seg[i, 3], seg[i, 4], seg[i, 5], seg[i, 6], kind[i] == 1
+            seg[i, 7] = 1.0 / m if m != 0.0 else 0.0
+            rows[i, 0], rows[i, 1] = _rows_of(a0, b0, m, lo, hi, nm) if x_major else (int(lo), int(hi))
+    return kind, seg, rows
 
 
 @njit(cache=CACHE, inline="always")
@@ -137,127 +142,107 @@ def _rows_of(a0, b0, m, lo, hi, nm):
     return rmin, rmax
 
 
+#: Rows a band.  The line kernels deal the rows to workers in bands of BAND rows (band g =
+#: rows g BAND .. (g + 1) BAND - 1 goes to worker g mod workers): the rows-dealt-to-workers
+#: scheme of every kernel (kernels._config.WORKERS) with runs of BAND rows, so that a worker
+#: draws all the segments of one band while its 3 BAND W bytes stay in cache.
+BAND = 32
+
+
 @njit(cache=CACHE, inline="always")
-def _row_window(r, a0, b0, m, d_lo, d_hi, lo, hi):
-    """Major-axis pixels k0..k1 (within lo..hi) of an x-major segment whose minor coordinate
-    b0 + (k - a0) m lies in [r + d_lo, r + d_hi), with a pixel to spare at both ends (the
-    caller tests each pixel's row exactly); all of lo..hi for a horizontal segment near r."""
+def _band_window(kind, seg, i, r0, r1, d0, d1):
+    """Segment i (see :func:`_prepare_all`) in the band of rows r0..r1 - 1: (a0, b0, a1, m,
+    x_major, k0, k1, q0, q1), the major-axis pixels k0..k1 to walk and the range q0..q1 of
+    minor pixels to keep (the band's rows for an x-major segment, the screen's columns for
+    a y-major one).  For an x-major segment k0..k1 are the k whose minor coordinate
+    b0 + (k - a0) m lies in [r0 + d0, r1 + d1], with a pixel to spare at both ends: a
+    superset, as the caller tests each pixel's minor pixel."""
+    a0, b0, a1, nm, lo, hi, m = seg[i, 0], seg[i, 1], seg[i, 2], seg[i, 3], seg[i, 4], seg[i, 5], seg[i, 6]
+    if kind[i] == 2:   # the row is k
+        return a0, b0, a1, m, False, max(lo, float(r0)), min(hi, float(r1 - 1)), 0.0, nm - 1.0
+    q0, q1 = float(r0), float(r1 - 1)
     if m == 0.0:
-        if r + d_lo - 1.0 <= b0 <= r + d_hi + 1.0:
-            return int(lo), int(hi)
-        return 1, 0
-    ka = a0 + (r + d_lo - b0) / m
-    kb = a0 + (r + d_hi - b0) / m
+        inside = r0 + d0 <= b0 <= r1 + d1
+        return a0, b0, a1, m, True, (lo if inside else 1.0), (hi if inside else 0.0), q0, q1
+    inv = seg[i, 7]
+    ka = a0 + (r0 + d0 - b0) * inv
+    kb = a0 + (r1 + d1 - b0) * inv
     if ka > kb:
         ka, kb = kb, ka
     k0 = max(lo, math.floor(_clamp(ka, lo - 2.0, hi + 2.0)) - 1.0)
     k1 = min(hi, math.ceil(_clamp(kb, lo - 2.0, hi + 2.0)) + 1.0)
-    return int(k0), int(k1)
+    return a0, b0, a1, m, True, k0, k1, q0, q1
 
 
-@parallel_kernel()
+@parallel_kernel(error_model=ERRORS)
 def draw_lines(rgb, x0, y0, x1, y1, colors, workers=WORKERS):
     """Draw segments (x0, y0) -> (x1, y1) (screen pixels, centres at +0.5) into the
     C-contiguous (H, W, 3) uint8 image with colours (n, 3) uint8; later segments over
     earlier ones.  Non-finite endpoints are skipped.  Worker t of ``workers`` draws the
-    pixels of rows t, t + workers, ...."""
-    W = rgb.shape[1]
+    pixels of the bands of rows t, t + workers, ... (:data:`BAND`)."""
+    H, W = rgb.shape[0], rgb.shape[1]
     flat = rgb.reshape(-1)
-    kind, seg = _prepare_all(rgb, x0, y0, x1, y1, 0.0)
+    kind, seg, rows = _prepare_all(rgb, x0, y0, x1, y1, 0.0)
     nw = max(1, workers)
     for t in prange(nw):
-        for i in range(len(x0)):
-            if kind[i] == 0:
-                continue
-            a0, b0, a1, nm, lo, hi, m, x_major = _unpack(kind, seg, i)
-            c0, c1, c2 = colors[i, 0], colors[i, 1], colors[i, 2]
-            sk, sj = _strides(x_major, W)
-            if x_major:   # the row is the minor coordinate: this worker's rows, each the
-                # pixels k whose rounded minor coordinate is that row
-                rmin, rmax = _rows_of(a0, b0, m, lo, hi, nm)
-                for r in range(first_row(rmin, t, nw), rmax + 1, nw):
-                    k0, k1 = _row_window(r, a0, b0, m, -0.5, 0.5, lo, hi)
-                    for k in range(k0, k1 + 1):
-                        b = math.floor(b0 + (k - a0) * m + 0.5)
-                        if b != r:
-                            continue
-                        _put_at(flat, U(k) * sk + U(r) * sj, c0, c1, c2)
-            else:         # the row is k: this worker's rows
-                for k in range(first_row(int(lo), t, nw), int(hi) + 1, nw):
+        for g in range(t, (H + BAND - 1) // BAND, nw):
+            r0, r1 = g * BAND, min(H, (g + 1) * BAND)
+            for i in range(len(x0)):
+                if rows[i, 0] >= r1 or rows[i, 1] < r0:
+                    continue
+                a0, b0, a1, m, x_major, k0, k1, q0, q1 = _band_window(kind, seg, i, r0, r1, -0.5, -0.5)
+                c0, c1, c2 = colors[i, 0], colors[i, 1], colors[i, 2]
+                sk, sj = _strides(x_major, W)
+                for k in range(int(k0), int(k1) + 1):
                     b = math.floor(b0 + (k - a0) * m + 0.5)
-                    if b < 0.0 or b > nm - 1.0:
+                    if b < q0 or b > q1:
                         continue
                     _put_at(flat, U(k) * sk + U(int(b)) * sj, c0, c1, c2)
 
 
 @njit(cache=CACHE, inline="always")
-def _wu_weights(k, a0, a1, b0, m):
-    """Xiaolin Wu at major-axis pixel k: (ok, j, w0, w1), the minor pixel j = floor(b) under
-    the exact line and the weights of pixels j and j + 1 (ok False: k is past an end)."""
+def _wu_pixel(flat, o, sj, k, a0, a1, b0, m, f0, f1, f2, q0, q1):
+    """Xiaolin Wu at major-axis pixel k: the minor pixel j = floor(b) under the exact line
+    and j + 1 share its coverage (weights 1 - frac, frac), scaled by the part of pixel k the
+    segment spans; those of j, j + 1 within q0..q1 are blended (o: the byte offset of minor
+    pixel 0)."""
     span = min(a1, k + 0.5) - max(a0, k - 0.5)
     if a1 == a0:
         span = 1.0
     if span <= 0.0:
-        return False, 0.0, 0.0, 0.0
+        return
     span = min(span, 1.0)
     b = b0 + (k - a0) * m
     j = math.floor(b)
     frac = b - j
-    return True, j, (1.0 - frac) * span, frac * span
-
-
-@njit(cache=CACHE, inline="always")
-def _wu_pixel(flat, o, sj, k, a0, a1, b0, m, f0, f1, f2, lo_j, hi_j):
-    """Wu's two pixels j, j + 1 at major-axis pixel k, those within lo_j..hi_j (o: the byte
-    offset of minor pixel 0)."""
-    ok, j, w0, w1 = _wu_weights(k, a0, a1, b0, m)
-    if not ok:
-        return
     # unsigned and modular: for j = -1, o + sj is still pixel j + 1 = 0
     o = o + U(int(j)) * sj
-    if lo_j <= j <= hi_j:
-        _blend_at(flat, o, f0, f1, f2, w0)
-    if lo_j <= j + 1.0 <= hi_j:
-        _blend_at(flat, o + sj, f0, f1, f2, w1)
+    if q0 <= j <= q1:
+        _blend_at(flat, o, f0, f1, f2, (1.0 - frac) * span)
+    if q0 <= j + 1.0 <= q1:
+        _blend_at(flat, o + sj, f0, f1, f2, frac * span)
 
 
-@njit(cache=CACHE, inline="always")
-def _wu_row_pixel(flat, o, k, a0, a1, b0, m, f0, f1, f2, r):
-    """Wu's pixel in row r at major-axis pixel k (byte offset o), if the line covers it."""
-    ok, j, w0, w1 = _wu_weights(k, a0, a1, b0, m)
-    if not ok:
-        return
-    if j == r:
-        _blend_at(flat, o, f0, f1, f2, w0)
-    elif j + 1.0 == r:
-        _blend_at(flat, o, f0, f1, f2, w1)
-
-
-@parallel_kernel()
+@parallel_kernel(error_model=ERRORS)
 def draw_lines_wu(rgb, x0, y0, x1, y1, colors, workers=WORKERS):
     """Anti-aliased segments (Xiaolin Wu) into a C-contiguous (H, W, 3) uint8 image: at
     every major-axis pixel k the exact line's minor coordinate b splits its coverage
     between pixels floor(b) and floor(b) + 1 (weights 1 - frac, frac), scaled at the two
     ends by the part of pixel k the segment spans; each pixel is blended towards the colour
-    by its weight.  Worker t of ``workers`` draws the pixels of rows t, t + workers, ...."""
-    W = rgb.shape[1]
+    by its weight.  Worker t of ``workers`` draws the pixels of the bands of rows t,
+    t + workers, ... (:data:`BAND`)."""
+    H, W = rgb.shape[0], rgb.shape[1]
     flat = rgb.reshape(-1)
-    kind, seg = _prepare_all(rgb, x0, y0, x1, y1, 1.0)
+    kind, seg, rows = _prepare_all(rgb, x0, y0, x1, y1, 1.0)
     nw = max(1, workers)
     for t in prange(nw):
-        for i in range(len(x0)):
-            if kind[i] == 0:
-                continue
-            a0, b0, a1, nm, lo, hi, m, x_major = _unpack(kind, seg, i)
-            f0, f1, f2 = float(colors[i, 0]), float(colors[i, 1]), float(colors[i, 2])
-            sk, sj = _strides(x_major, W)
-            if x_major:   # rows are minor pixels: this worker's rows, each the pixels k
-                # whose pair of rows floor(b), floor(b) + 1 holds it
-                rmin, rmax = _rows_of(a0, b0, m, lo, hi, nm)
-                for r in range(first_row(rmin, t, nw), rmax + 1, nw):
-                    k0, k1 = _row_window(r, a0, b0, m, -1.0, 1.0, lo, hi)
-                    for k in range(k0, k1 + 1):
-                        _wu_row_pixel(flat, U(k) * sk + U(r) * sj, k, a0, a1, b0, m, f0, f1, f2, r)
-            else:         # the row is k: this worker's rows
-                for k in range(first_row(int(lo), t, nw), int(hi) + 1, nw):
-                    _wu_pixel(flat, U(k) * sk, sj, k, a0, a1, b0, m, f0, f1, f2, 0.0, nm - 1.0)
+        for g in range(t, (H + BAND - 1) // BAND, nw):
+            r0, r1 = g * BAND, min(H, (g + 1) * BAND)
+            for i in range(len(x0)):
+                if rows[i, 0] >= r1 or rows[i, 1] < r0:
+                    continue
+                a0, b0, a1, m, x_major, k0, k1, q0, q1 = _band_window(kind, seg, i, r0, r1, -1.0, 0.0)
+                f0, f1, f2 = float(colors[i, 0]), float(colors[i, 1]), float(colors[i, 2])
+                sk, sj = _strides(x_major, W)
+                for k in range(int(k0), int(k1) + 1):
+                    _wu_pixel(flat, U(k) * sk, sj, k, a0, a1, b0, m, f0, f1, f2, q0, q1)
