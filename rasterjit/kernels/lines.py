@@ -110,68 +110,100 @@ def _prepare(rgb, x0, y0, x1, y1, margin):
     return finite and lo <= hi, a0, b0, a1, b1, nm, x_major, lo, hi, m
 
 
+@njit(cache=CACHE, inline="always")
+def _minor(k, a0, b0, m, off):
+    """The minor pixel floor(b + off) of major-axis pixel k, b = b0 + (k - a0) m the exact
+    line's minor coordinate: Bresenham's pixel for off = 0.5, the first of Wu's two for
+    off = 0.  Monotone in k (every rounding step is), so the k whose minor pixel lies in a
+    range are a run."""
+    return math.floor(b0 + (k - a0) * m + off)
+
+
+@njit(cache=CACHE, inline="always")
+def _in(q, q0, q1):
+    return q0 <= q <= q1
+
+
 @njit(cache=CACHE, error_model=ERRORS)
-def _prepare_all(rgb, x0, y0, x1, y1, margin):
-    """:func:`_prepare` of every segment: ``seg[i] = (a0, b0, a1, nm, lo, hi, m, 1 / m)``,
-    ``kind[i]`` (0 off the screen, 1 x-major, 2 y-major) and ``rows[i] = (first, last)``,
-    the screen rows segment i can touch (a superset; (0, -1), none, when off the screen)."""
+def _prepare_all(rgb, x0, y0, x1, y1, wu):
+    """:func:`_prepare` of every segment, its range lo..hi cut to exactly the major-axis
+    pixels that draw on the screen (minor pixel floor(b + 1/2) on it; for Wu, floor(b) or
+    floor(b) + 1): ``seg[i] = (a0, b0, a1, nm, lo, hi, m, 1 / m)``, ``kind[i]`` (0 draws
+    nothing, 1 x-major, 2 y-major) and ``rows[i] = (first, last)``, the rows segment i
+    draws on ((0, -1) for none)."""
     n = len(x0)
+    off, q0 = (0.0, -1.0) if wu else (0.5, 0.0)
     kind = np.zeros(n, np.int8)
     seg = np.empty((n, 8))
     rows = np.empty((n, 2), np.int64)
     for i in range(n):
-        ok, a0, b0, a1, b1, nm, x_major, lo, hi, m = _prepare(rgb, x0[i], y0[i], x1[i], y1[i], margin)
+        ok, a0, b0, a1, b1, nm, x_major, lo, hi, m = _prepare(rgb, x0[i], y0[i], x1[i], y1[i],
+                                                              1.0 if wu else 0.0)
         rows[i, 0], rows[i, 1] = 0, -1
-        if ok:
-            kind[i] = 1 if x_major else 2
-            seg[i, 0], seg[i, 1], seg[i, 2], seg[i, 3] = a0, b0, a1, nm
-            seg[i, 4], seg[i, 5], seg[i, 6] = lo, hi, m
-            seg[i, 7] = 1.0 / m if m != 0.0 else 0.0
-            rows[i, 0], rows[i, 1] = _rows_of(a0, b0, m, lo, hi, nm) if x_major else (int(lo), int(hi))
+        if not ok:
+            continue
+        while lo <= hi and not _in(_minor(lo, a0, b0, m, off), q0, nm - 1.0):
+            lo += 1.0
+        while hi >= lo and not _in(_minor(hi, a0, b0, m, off), q0, nm - 1.0):
+            hi -= 1.0
+        if lo > hi:
+            continue
+        kind[i] = 1 if x_major else 2
+        seg[i, 0], seg[i, 1], seg[i, 2], seg[i, 3] = a0, b0, a1, nm
+        seg[i, 4], seg[i, 5], seg[i, 6] = lo, hi, m
+        seg[i, 7] = 1.0 / m if m != 0.0 else 0.0
+        if x_major:
+            ra, rb = _minor(lo, a0, b0, m, off), _minor(hi, a0, b0, m, off)
+            rows[i, 0] = int(max(min(ra, rb), 0.0))
+            rows[i, 1] = int(min(max(ra, rb) + (1.0 if wu else 0.0), nm - 1.0))
+        else:
+            rows[i, 0], rows[i, 1] = int(lo), int(hi)
     return kind, seg, rows
 
 
-@njit(cache=CACHE, inline="always")
-def _rows_of(a0, b0, m, lo, hi, nm):
-    """Rows rmin..rmax (clamped to the screen) that an x-major segment's pixels lo..hi can
-    touch: its minor coordinate b0 + (k - a0) m at both ends, with two rows to spare."""
-    va = _clamp(b0 + (lo - a0) * m, -4.0, nm + 4.0)
-    vb = _clamp(b0 + (hi - a0) * m, -4.0, nm + 4.0)
-    rmin = max(int(math.floor(min(va, vb))) - 2, 0)
-    rmax = min(int(math.floor(max(va, vb))) + 3, int(nm) - 1)
-    return rmin, rmax
-
-
-#: Rows a band.  The line kernels deal the rows to workers in bands of BAND rows (band g =
-#: rows g BAND .. (g + 1) BAND - 1 goes to worker g mod workers): the rows-dealt-to-workers
-#: scheme of every kernel (kernels._config.WORKERS) with runs of BAND rows, so that a worker
-#: draws all the segments of one band while its 3 BAND W bytes stay in cache.
-BAND = 32
+#: Rows a band (at most): the line kernels deal the rows to workers in bands, band g to
+#: worker g mod workers (:func:`_band_rows`).
+BAND = 64
 
 
 @njit(cache=CACHE, inline="always")
-def _band_window(kind, seg, i, r0, r1, d0, d1):
+def _band_rows(H, workers):
+    """Rows a band: BAND, or fewer so that each of `workers` gets a band when there are
+    enough rows (ceil(H / workers))."""
+    return max(1, min(BAND, (H + workers - 1) // workers))
+
+
+@njit(cache=CACHE, inline="always")
+def _band_window(kind, seg, i, r0, r1, wu):
     """Segment i (see :func:`_prepare_all`) in the band of rows r0..r1 - 1: (a0, b0, a1, m,
-    x_major, k0, k1, q0, q1), the major-axis pixels k0..k1 to walk and the range q0..q1 of
-    minor pixels to keep (the band's rows for an x-major segment, the screen's columns for
-    a y-major one).  For an x-major segment k0..k1 are the k whose minor coordinate
-    b0 + (k - a0) m lies in [r0 + d0, r1 + d1], with a pixel to spare at both ends: a
-    superset, as the caller tests each pixel's minor pixel."""
-    a0, b0, a1, nm, lo, hi, m = seg[i, 0], seg[i, 1], seg[i, 2], seg[i, 3], seg[i, 4], seg[i, 5], seg[i, 6]
+    x_major, k0, k1), the run k0..k1 of its major-axis pixels that draw in the band
+    (k0 > k1: none).  For an x-major segment: those whose minor pixel (Bresenham's, or the
+    first of Wu's two, one row higher) is in the band, from the line's crossings of the
+    band's edges, made exact at both ends with :func:`_minor`."""
+    a0, b0, a1, lo, hi, m = seg[i, 0], seg[i, 1], seg[i, 2], seg[i, 4], seg[i, 5], seg[i, 6]
     if kind[i] == 2:   # the row is k
-        return a0, b0, a1, m, False, max(lo, float(r0)), min(hi, float(r1 - 1)), 0.0, nm - 1.0
-    q0, q1 = float(r0), float(r1 - 1)
+        return a0, b0, a1, m, False, max(lo, float(r0)), min(hi, float(r1 - 1))
+    off, q0, q1 = (0.0, r0 - 1.0, r1 - 1.0) if wu else (0.5, float(r0), r1 - 1.0)
     if m == 0.0:
-        inside = r0 + d0 <= b0 <= r1 + d1
-        return a0, b0, a1, m, True, (lo if inside else 1.0), (hi if inside else 0.0), q0, q1
-    inv = seg[i, 7]
-    ka = a0 + (r0 + d0 - b0) * inv
-    kb = a0 + (r1 + d1 - b0) * inv
-    if ka > kb:
-        ka, kb = kb, ka
-    k0 = max(lo, math.floor(_clamp(ka, lo - 2.0, hi + 2.0)) - 1.0)
-    k1 = min(hi, math.ceil(_clamp(kb, lo - 2.0, hi + 2.0)) + 1.0)
-    return a0, b0, a1, m, True, k0, k1, q0, q1
+        inside = _in(_minor(lo, a0, b0, m, off), q0, q1)
+        return a0, b0, a1, m, True, (lo if inside else 1.0), (hi if inside else 0.0)
+    ka = a0 + (q0 - off - b0) * seg[i, 7]          # where b + off crosses q0 and q1 + 1
+    kb = a0 + (q1 + 1.0 - off - b0) * seg[i, 7]
+    if m > 0.0:
+        k0 = max(lo, math.ceil(_clamp(ka, lo - 1.0, hi + 1.0)))
+        k1 = min(hi, math.ceil(_clamp(kb, lo - 1.0, hi + 1.0)) - 1.0)
+    else:
+        k0 = max(lo, math.floor(_clamp(kb, lo - 1.0, hi + 1.0)) + 1.0)
+        k1 = min(hi, math.floor(_clamp(ka, lo - 1.0, hi + 1.0)))
+    while k0 > lo and _in(_minor(k0 - 1.0, a0, b0, m, off), q0, q1):
+        k0 -= 1.0
+    while k0 <= hi and not _in(_minor(k0, a0, b0, m, off), q0, q1):
+        k0 += 1.0
+    while k1 < hi and _in(_minor(k1 + 1.0, a0, b0, m, off), q0, q1):
+        k1 += 1.0
+    while k1 >= lo and not _in(_minor(k1, a0, b0, m, off), q0, q1):
+        k1 -= 1.0
+    return a0, b0, a1, m, True, k0, k1
 
 
 @parallel_kernel(error_model=ERRORS)
@@ -179,25 +211,28 @@ def draw_lines(rgb, x0, y0, x1, y1, colors, workers=WORKERS):
     """Draw segments (x0, y0) -> (x1, y1) (screen pixels, centres at +0.5) into the
     C-contiguous (H, W, 3) uint8 image with colours (n, 3) uint8; later segments over
     earlier ones.  Non-finite endpoints are skipped.  Worker t of ``workers`` draws the
-    pixels of the bands of rows t, t + workers, ... (:data:`BAND`)."""
+    pixels of the bands t, t + workers, ... (:func:`_band_rows`)."""
     H, W = rgb.shape[0], rgb.shape[1]
     flat = rgb.reshape(-1)
-    kind, seg, rows = _prepare_all(rgb, x0, y0, x1, y1, 0.0)
+    kind, seg, rows = _prepare_all(rgb, x0, y0, x1, y1, False)
     nw = max(1, workers)
+    h = _band_rows(H, nw)
     for t in prange(nw):
-        for g in range(t, (H + BAND - 1) // BAND, nw):
-            r0, r1 = g * BAND, min(H, (g + 1) * BAND)
+        offsets = np.empty(max(H, W), np.uint64)
+        for g in range(t, (H + h - 1) // h, nw):
+            r0, r1 = g * h, min(H, (g + 1) * h)
             for i in range(len(x0)):
                 if rows[i, 0] >= r1 or rows[i, 1] < r0:
                     continue
-                a0, b0, a1, m, x_major, k0, k1, q0, q1 = _band_window(kind, seg, i, r0, r1, -0.5, -0.5)
-                c0, c1, c2 = colors[i, 0], colors[i, 1], colors[i, 2]
+                a0, b0, a1, m, x_major, k0, k1 = _band_window(kind, seg, i, r0, r1, False)
                 sk, sj = _strides(x_major, W)
-                for k in range(int(k0), int(k1) + 1):
-                    b = math.floor(b0 + (k - a0) * m + 0.5)
-                    if b < q0 or b > q1:
-                        continue
-                    _put_at(flat, U(k) * sk + U(int(b)) * sj, c0, c1, c2)
+                # the pixels' offsets first (a loop that vectorises), then the stores
+                ka, n = int(k0), int(k1 - k0) + 1
+                for q in range(n):
+                    offsets[q] = U(ka + q) * sk + U(int(_minor(ka + q, a0, b0, m, 0.5))) * sj
+                c0, c1, c2 = colors[i, 0], colors[i, 1], colors[i, 2]
+                for q in range(n):
+                    _put_at(flat, offsets[q], c0, c1, c2)
 
 
 @njit(cache=CACHE, inline="always")
@@ -229,19 +264,22 @@ def draw_lines_wu(rgb, x0, y0, x1, y1, colors, workers=WORKERS):
     every major-axis pixel k the exact line's minor coordinate b splits its coverage
     between pixels floor(b) and floor(b) + 1 (weights 1 - frac, frac), scaled at the two
     ends by the part of pixel k the segment spans; each pixel is blended towards the colour
-    by its weight.  Worker t of ``workers`` draws the pixels of the bands of rows t,
-    t + workers, ... (:data:`BAND`)."""
+    by its weight.  Worker t of ``workers`` draws the pixels of the bands t, t + workers,
+    ... (:func:`_band_rows`)."""
     H, W = rgb.shape[0], rgb.shape[1]
     flat = rgb.reshape(-1)
-    kind, seg, rows = _prepare_all(rgb, x0, y0, x1, y1, 1.0)
+    kind, seg, rows = _prepare_all(rgb, x0, y0, x1, y1, True)
     nw = max(1, workers)
+    h = _band_rows(H, nw)
     for t in prange(nw):
-        for g in range(t, (H + BAND - 1) // BAND, nw):
-            r0, r1 = g * BAND, min(H, (g + 1) * BAND)
+        for g in range(t, (H + h - 1) // h, nw):
+            r0, r1 = g * h, min(H, (g + 1) * h)
             for i in range(len(x0)):
                 if rows[i, 0] >= r1 or rows[i, 1] < r0:
                     continue
-                a0, b0, a1, m, x_major, k0, k1, q0, q1 = _band_window(kind, seg, i, r0, r1, -1.0, 0.0)
+                a0, b0, a1, m, x_major, k0, k1 = _band_window(kind, seg, i, r0, r1, True)
+                # the minor pixels to keep: the band's rows, or the screen's columns
+                q0, q1 = (float(r0), r1 - 1.0) if x_major else (0.0, seg[i, 3] - 1.0)
                 f0, f1, f2 = float(colors[i, 0]), float(colors[i, 1]), float(colors[i, 2])
                 sk, sj = _strides(x_major, W)
                 for k in range(int(k0), int(k1) + 1):
