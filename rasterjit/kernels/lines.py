@@ -236,26 +236,22 @@ def draw_lines(rgb, x0, y0, x1, y1, colors, workers=WORKERS):
 
 
 @njit(cache=CACHE, inline="always")
-def _wu_pixel(flat, o, sj, k, a0, a1, b0, m, f0, f1, f2, q0, q1):
-    """Xiaolin Wu at major-axis pixel k: the minor pixel j = floor(b) under the exact line
-    and j + 1 share its coverage (weights 1 - frac, frac), scaled by the part of pixel k the
-    segment spans; those of j, j + 1 within q0..q1 are blended (o: the byte offset of minor
-    pixel 0)."""
-    span = min(a1, k + 0.5) - max(a0, k - 0.5)
-    if a1 == a0:
-        span = 1.0
-    if span <= 0.0:
-        return
-    span = min(span, 1.0)
-    b = b0 + (k - a0) * m
-    j = math.floor(b)
-    frac = b - j
-    # unsigned and modular: for j = -1, o + sj is still pixel j + 1 = 0
-    o = o + U(int(j)) * sj
-    if q0 <= j <= q1:
-        _blend_at(flat, o, f0, f1, f2, (1.0 - frac) * span)
-    if q0 <= j + 1.0 <= q1:
-        _blend_at(flat, o + sj, f0, f1, f2, frac * span)
+def _wu_run(jb, wb, k0, n, a0, a1, b0, m):
+    """Xiaolin Wu at major-axis pixels k0 .. k0 + n - 1: jb[q] = j = floor(b), the minor pixel
+    under the exact line, and wb[q, 0], wb[q, 1], the coverage of pixels j and j + 1
+    (1 - frac, frac), scaled by the part of pixel k the segment spans (0 past an end: blending
+    by 0 leaves a pixel as it is); branch-free, so the loop vectorises."""
+    point = a1 == a0
+    for q in range(n):
+        k = k0 + q
+        span = min(a1, k + 0.5) - max(a0, k - 0.5)
+        span = 1.0 if point else min(max(span, 0.0), 1.0)
+        b = b0 + (k - a0) * m
+        j = math.floor(b)
+        frac = b - j
+        jb[q] = j
+        wb[q, 0] = (1.0 - frac) * span
+        wb[q, 1] = frac * span
 
 
 @parallel_kernel(error_model=ERRORS)
@@ -272,15 +268,26 @@ def draw_lines_wu(rgb, x0, y0, x1, y1, colors, workers=WORKERS):
     nw = max(1, workers)
     h = _band_rows(H, nw)
     for t in prange(nw):
+        jb = np.empty(max(H, W))
+        wb = np.empty((max(H, W), 2))
         for g in range(t, (H + h - 1) // h, nw):
             r0, r1 = g * h, min(H, (g + 1) * h)
             for i in range(len(x0)):
                 if rows[i, 0] >= r1 or rows[i, 1] < r0:
                     continue
                 a0, b0, a1, m, x_major, k0, k1 = _band_window(kind, seg, i, r0, r1, True)
-                # the minor pixels to keep: the band's rows, or the screen's columns
+                ka, n = int(k0), int(k1 - k0) + 1
+                _wu_run(jb, wb, ka, n, a0, a1, b0, m)
+                # the run has j in q0 - 1 .. q1, the band's rows or the screen's columns:
+                # of the pair j, j + 1 only j can fall below them, only j + 1 above
                 q0, q1 = (float(r0), r1 - 1.0) if x_major else (0.0, seg[i, 3] - 1.0)
                 f0, f1, f2 = float(colors[i, 0]), float(colors[i, 1]), float(colors[i, 2])
                 sk, sj = _strides(x_major, W)
-                for k in range(int(k0), int(k1) + 1):
-                    _wu_pixel(flat, U(k) * sk, sj, k, a0, a1, b0, m, f0, f1, f2, q0, q1)
+                for q in range(n):
+                    j = jb[q]
+                    # unsigned and modular: for j = -1, o + sj is still pixel j + 1 = 0
+                    o = U(ka + q) * sk + U(int(j)) * sj
+                    if j >= q0:
+                        _blend_at(flat, o, f0, f1, f2, wb[q, 0])
+                    if j + 1.0 <= q1:
+                        _blend_at(flat, o + sj, f0, f1, f2, wb[q, 1])
