@@ -124,21 +124,28 @@ def _in(q, q0, q1):
     return q0 <= q <= q1
 
 
+#: A kernel's minor pixels (see :func:`_minor`): Bresenham's pixel floor(b + 1/2), or the
+#: first of Wu's two, floor(b), reaching one pixel further (floor(b) + 1).  Floats, not
+#: booleans, so that both kernels share one compiled :func:`_prepare_all` and
+#: :func:`_band_window` (Numba specialises a callee on a literal boolean).
+BRESENHAM = (0.5, 0.0)
+WU = (0.0, 1.0)
+
+
 @njit(cache=CACHE, error_model=ERRORS)
-def _prepare_all(rgb, x0, y0, x1, y1, wu):
+def _prepare_all(rgb, x0, y0, x1, y1, off, reach):
     """:func:`_prepare` of every segment, its range lo..hi cut to exactly the major-axis
-    pixels that draw on the screen (minor pixel floor(b + 1/2) on it; for Wu, floor(b) or
-    floor(b) + 1): ``seg[i] = (a0, b0, a1, nm, lo, hi, m, 1 / m)``, ``kind[i]`` (0 draws
+    pixels that draw on the screen (minor pixel floor(b + off), or for Wu (reach 1) that
+    pixel + 1, on it): ``seg[i] = (a0, b0, a1, nm, lo, hi, m, 1 / m)``, ``kind[i]`` (0 draws
     nothing, 1 x-major, 2 y-major) and ``rows[i] = (first, last)``, the rows segment i
     draws on ((0, -1) for none)."""
     n = len(x0)
-    off, q0 = (0.0, -1.0) if wu else (0.5, 0.0)
+    q0 = -reach
     kind = np.zeros(n, np.int8)
     seg = np.empty((n, 8))
     rows = np.empty((n, 2), np.int64)
     for i in range(n):
-        ok, a0, b0, a1, b1, nm, x_major, lo, hi, m = _prepare(rgb, x0[i], y0[i], x1[i], y1[i],
-                                                              1.0 if wu else 0.0)
+        ok, a0, b0, a1, b1, nm, x_major, lo, hi, m = _prepare(rgb, x0[i], y0[i], x1[i], y1[i], reach)
         rows[i, 0], rows[i, 1] = 0, -1
         if not ok:
             continue
@@ -155,7 +162,7 @@ def _prepare_all(rgb, x0, y0, x1, y1, wu):
         if x_major:
             ra, rb = _minor(lo, a0, b0, m, off), _minor(hi, a0, b0, m, off)
             rows[i, 0] = int(max(min(ra, rb), 0.0))
-            rows[i, 1] = int(min(max(ra, rb) + (1.0 if wu else 0.0), nm - 1.0))
+            rows[i, 1] = int(min(max(ra, rb) + reach, nm - 1.0))
         else:
             rows[i, 0], rows[i, 1] = int(lo), int(hi)
     return kind, seg, rows
@@ -173,17 +180,17 @@ def _band_rows(H, workers):
     return max(1, min(BAND, (H + workers - 1) // workers))
 
 
-@njit(cache=CACHE, inline="always")
-def _band_window(kind, seg, i, r0, r1, wu):
+@njit(cache=CACHE, error_model=ERRORS)
+def _band_window(kind, seg, i, r0, r1, off, reach):
     """Segment i (see :func:`_prepare_all`) in the band of rows r0..r1 - 1: (a0, b0, a1, m,
     x_major, k0, k1), the run k0..k1 of its major-axis pixels that draw in the band
-    (k0 > k1: none).  For an x-major segment: those whose minor pixel (Bresenham's, or the
-    first of Wu's two, one row higher) is in the band, from the line's crossings of the
-    band's edges, made exact at both ends with :func:`_minor`."""
+    (k0 > k1: none).  For an x-major segment: those whose minor pixel floor(b + off) is in
+    the band or `reach` rows above it, from the line's crossings of the band's edges, made
+    exact at both ends with :func:`_minor`."""
     a0, b0, a1, lo, hi, m = seg[i, 0], seg[i, 1], seg[i, 2], seg[i, 4], seg[i, 5], seg[i, 6]
     if kind[i] == 2:   # the row is k
         return a0, b0, a1, m, False, max(lo, float(r0)), min(hi, float(r1 - 1))
-    off, q0, q1 = (0.0, r0 - 1.0, r1 - 1.0) if wu else (0.5, float(r0), r1 - 1.0)
+    q0, q1 = r0 - reach, r1 - 1.0
     if m == 0.0:
         inside = _in(_minor(lo, a0, b0, m, off), q0, q1)
         return a0, b0, a1, m, True, (lo if inside else 1.0), (hi if inside else 0.0)
@@ -214,7 +221,7 @@ def draw_lines(rgb, x0, y0, x1, y1, colors, workers=WORKERS):
     pixels of the bands t, t + workers, ... (:func:`_band_rows`)."""
     H, W = rgb.shape[0], rgb.shape[1]
     flat = rgb.reshape(-1)
-    kind, seg, rows = _prepare_all(rgb, x0, y0, x1, y1, False)
+    kind, seg, rows = _prepare_all(rgb, x0, y0, x1, y1, *BRESENHAM)
     nw = max(1, workers)
     h = _band_rows(H, nw)
     for t in prange(nw):
@@ -224,7 +231,7 @@ def draw_lines(rgb, x0, y0, x1, y1, colors, workers=WORKERS):
             for i in range(len(x0)):
                 if rows[i, 0] >= r1 or rows[i, 1] < r0:
                     continue
-                a0, b0, a1, m, x_major, k0, k1 = _band_window(kind, seg, i, r0, r1, False)
+                a0, b0, a1, m, x_major, k0, k1 = _band_window(kind, seg, i, r0, r1, *BRESENHAM)
                 sk, sj = _strides(x_major, W)
                 # the pixels' offsets first (a loop that vectorises), then the stores
                 ka, n = int(k0), int(k1 - k0) + 1
@@ -264,7 +271,7 @@ def draw_lines_wu(rgb, x0, y0, x1, y1, colors, workers=WORKERS):
     ... (:func:`_band_rows`)."""
     H, W = rgb.shape[0], rgb.shape[1]
     flat = rgb.reshape(-1)
-    kind, seg, rows = _prepare_all(rgb, x0, y0, x1, y1, True)
+    kind, seg, rows = _prepare_all(rgb, x0, y0, x1, y1, *WU)
     nw = max(1, workers)
     h = _band_rows(H, nw)
     for t in prange(nw):
@@ -275,7 +282,7 @@ def draw_lines_wu(rgb, x0, y0, x1, y1, colors, workers=WORKERS):
             for i in range(len(x0)):
                 if rows[i, 0] >= r1 or rows[i, 1] < r0:
                     continue
-                a0, b0, a1, m, x_major, k0, k1 = _band_window(kind, seg, i, r0, r1, True)
+                a0, b0, a1, m, x_major, k0, k1 = _band_window(kind, seg, i, r0, r1, *WU)
                 ka, n = int(k0), int(k1 - k0) + 1
                 _wu_run(jb, wb, ka, n, a0, a1, b0, m)
                 # the run has j in q0 - 1 .. q1, the band's rows or the screen's columns:
