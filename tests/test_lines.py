@@ -4,8 +4,12 @@ import sys
 import textwrap
 
 import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from rasterjit.kernels import draw_lines
+from rasterjit.kernels import draw_lines, draw_lines_wu
+from rasterjit.kernels import lines as lines_mod
 
 WHITE = np.array([[255, 255, 255]], dtype=np.uint8)
 
@@ -185,3 +189,107 @@ def test_wu_lines_share_each_pixel_column_between_the_two_rows_the_line_passes()
     steep = wu(3.5, 1.5, 9.1, 18.5)
     rows = steep[2:18].sum(axis=1)
     assert (np.abs(rows - 255) <= 1).all(), rows
+
+
+def _simple(H, W, x0, y0, x1, y1, colors, background, wu):
+    """The simple walk both kernels must equal: every major-axis pixel k of each segment's
+    clipped range (lines._prepare), one segment after the other, each pixel tested against
+    the screen; Bresenham's pixel floor(b + 1/2), or Wu's pair floor(b), floor(b) + 1
+    blended by (1 - frac, frac) times the part of pixel k the segment spans; b = b0 +
+    (k - a0) m.  NumPy float64, the kernels' arithmetic step for step."""
+    img = background.copy()
+    for i in range(len(x0)):
+        ok, a0, b0, a1, _, nm, x_major, lo, hi, m = lines_mod._prepare(
+            img, x0[i], y0[i], x1[i], y1[i], 1.0 if wu else 0.0)
+        if not ok:
+            continue
+        k = np.arange(lo, hi + 1.0)
+        b = b0 + (k - a0) * m
+        if wu:
+            span = np.minimum(a1, k + 0.5) - np.maximum(a0, k - 0.5)
+            span = np.ones_like(k) if a1 == a0 else np.minimum(span, 1.0)
+            j = np.floor(b)
+            frac = b - j
+            pixels = [(j, (1.0 - frac) * span), (j + 1.0, frac * span)]
+            keep = span > 0.0
+        else:
+            pixels = [(np.floor(b + 0.5), None)]
+            keep = np.ones(k.shape, bool)
+        for minor, w in pixels:
+            on = keep & (minor >= 0.0) & (minor <= nm - 1.0)
+            kk, mm = k[on].astype(int), minor[on].astype(int)
+            rr, cc = (mm, kk) if x_major else (kk, mm)
+            if w is None:
+                img[rr, cc] = colors[i]
+            else:
+                v = img[rr, cc].astype(np.float64)
+                f = colors[i].astype(np.float64)
+                img[rr, cc] = (v + w[on, None] * (f - v) + 0.5).astype(np.uint8)
+    return img
+
+
+def _band_edge_segments(H, W, rng, n):
+    """Random segments plus ones that run along, across and at 45 degrees to the bands'
+    edges (rows 64 g and neighbours), far off the screen, of one pixel, and at 1e12."""
+    seg = [rng.uniform(-30, [W + 30, H + 30, W + 30, H + 30], (n, 4))]
+    edges = np.array([r + d for r in range(0, H + 1, 64) for d in (-1.0, -0.5, 0.0, 0.5, 1.0)])
+    y = rng.choice(edges, n)
+    seg.append(np.stack([rng.uniform(-5, W + 5, n), y, rng.uniform(-5, W + 5, n), y], axis=1))
+    seg.append(np.stack([rng.uniform(-5, W + 5, n), y, rng.uniform(-5, W + 5, n),
+                         y + rng.uniform(-3, 3, n)], axis=1))
+    x = rng.uniform(-2, W + 2, n)
+    L = rng.uniform(-150, 150, n)
+    seg.append(np.stack([x, y, x + L, y + L * rng.choice([-1.0, 1.0], n)], axis=1))
+    seg.append(np.stack([x, y - 70, x + rng.uniform(-3, 3, n), y + 70], axis=1))
+    seg.append(np.stack([x, y, x, y], axis=1))
+    ang = rng.uniform(0, 2 * np.pi, n)
+    cx, cy = rng.uniform(0, W, n), rng.uniform(0, H, n)
+    seg.append(np.stack([cx - 1e12 * np.cos(ang), cy - 1e12 * np.sin(ang),
+                         cx + 1e12 * np.cos(ang), cy + 1e12 * np.sin(ang)], axis=1))
+    s = np.concatenate(seg)
+    return s[rng.permutation(len(s))]
+
+
+@pytest.mark.parametrize("H, W", [(300, 53), (70, 400), (129, 129)])
+def test_both_kernels_equal_the_simple_walk_for_any_worker_count(H, W):
+    """The kernels walk each band's run of a segment only; the pixels must be those of the
+    simple walk over the whole segment, for workers whose bands are 64 rows (few workers,
+    tall screens) down to one row, parallel and serial builds alike."""
+    rng = np.random.default_rng(H * W)
+    s = _band_edge_segments(H, W, rng, 60)
+    x0, y0, x1, y1 = (np.ascontiguousarray(s[:, c]) for c in range(4))
+    colors = rng.integers(0, 256, (len(s), 3)).astype(np.uint8)
+    background = rng.integers(0, 256, (H, W, 3)).astype(np.uint8)
+    for kernel, wu in ((draw_lines, False), (draw_lines_wu, True)):
+        want = _simple(H, W, x0, y0, x1, y1, colors, background, wu)
+        for workers in (1, 2, 3, 5, 64, H):
+            for build in (kernel, kernel.serial):
+                img = background.copy()
+                build(img, x0, y0, x1, y1, colors, workers)
+                bad = np.argwhere((img != want).any(axis=2))
+                assert len(bad) == 0, (kernel.__name__, workers, build is kernel, bad[:5])
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(*[st.floats(-40.0, 140.0, allow_nan=False)] * 4), min_size=1, max_size=12),
+       st.integers(1, 9), st.sampled_from([(1, 1), (7, 130), (130, 7), (150, 90)]))
+def test_random_segments_equal_the_simple_walk(segs, workers, size):
+    H, W = size
+    s = np.array(segs, np.float64)
+    x0, y0, x1, y1 = (np.ascontiguousarray(s[:, c]) for c in range(4))
+    colors = (np.arange(3 * len(s)).reshape(-1, 3) * 37 % 256).astype(np.uint8)
+    background = np.full((H, W, 3), 90, np.uint8)
+    for kernel, wu in ((draw_lines, False), (draw_lines_wu, True)):
+        img = background.copy()
+        kernel.serial(img, x0, y0, x1, y1, colors, workers)
+        np.testing.assert_array_equal(img, _simple(H, W, x0, y0, x1, y1, colors, background, wu),
+                                      err_msg=kernel.__name__)
+
+
+def test_bands_hold_at_most_band_rows_and_every_worker_gets_one_when_rows_allow():
+    for H in (1, 5, 64, 65, 300, 1080):
+        for workers in (1, 2, 3, 7, 64, 200):
+            h = lines_mod._band_rows(H, workers)
+            assert 1 <= h <= lines_mod.BAND
+            bands = -(-H // h)
+            assert bands >= min(workers, H) or h == lines_mod.BAND, (H, workers, h)

@@ -6,16 +6,20 @@ minor coordinate rounded from the exact line (the pixels integer Bresenham picks
 endpoints).  ``draw_lines_wu``: Xiaolin Wu's anti-aliased line: at every major-axis pixel
 the two pixels straddling the exact line share its coverage, blended over the image.
 
-The kernels run rows in parallel, in the one scheme of every kernel (kernels._config.WORKERS:
-rows dealt to ``workers`` workers, the count passed explicitly), dealt in bands of
-:data:`BAND` rows: band g (rows g BAND .. g BAND + BAND - 1) is worker g mod workers'.  A
-worker draws its bands one after the other, in each every segment that reaches it and of
-that segment only the run of major-axis pixels whose minor pixel can fall in the band
-(computed from the line's equation, so a worker walks about its share of the pixels, not
-all of them), and the band stays in cache while it is drawn.  A pixel's value is a closed
-form of its major-axis coordinate (no error term carried from the segment's start), so
-where the walk begins does not change it; every pixel sees its segments in the serial
-order; the picture is the same for any number of workers.
+The kernels share rows between threads in the one scheme of every kernel: the rows are
+dealt to ``workers`` workers (kernels._config.WORKERS; render passes the thread count), here
+in bands, runs of up to :data:`BAND` rows (:func:`_band_rows`), band g going to worker
+g mod workers (rasterize and to_levels deal runs of one row).  A worker draws its bands one
+after the other, each while it is in cache: every segment that reaches the band, in the
+serial order, and of it only the run of major-axis pixels whose minor pixel falls in the
+band.  A pixel is a closed form of its major-axis coordinate k (no error term carried
+from the segment's start): Bresenham's minor pixel floor(b + 1/2), Wu's pair floor(b),
+floor(b) + 1, of the exact line's b = b0 + (k - a0) m.  That floor is monotone in k, so a
+band's pixels are one run, found from the line's crossings of the band's edges and made
+exact at both ends by evaluating the closed form (:func:`_band_window`); the pixel loops
+need no test a pixel, and the picture is the same for any number of workers.  Both
+kernels compute a run's minor pixels (and Wu's weights) in one vectorised loop, then
+write them.
 
 Each segment is first clipped analytically to the screen (in floating point, before any
 conversion to an index), so endpoints at +-1e12 cost only the pixels on the screen, and no
@@ -175,9 +179,9 @@ BAND = 64
 
 @njit(cache=CACHE, inline="always")
 def _band_rows(H, workers):
-    """Rows a band: BAND, or fewer so that each of `workers` gets a band when there are
-    enough rows (ceil(H / workers))."""
-    return max(1, min(BAND, (H + workers - 1) // workers))
+    """Rows a band: BAND, or H // workers when that is fewer, so that every worker has a band
+    (of H >= workers rows; one row a band otherwise)."""
+    return max(1, min(BAND, H // workers))
 
 
 @njit(cache=CACHE, error_model=ERRORS)
