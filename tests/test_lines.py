@@ -286,10 +286,24 @@ def test_random_segments_equal_the_simple_walk(segs, workers, size):
                                       err_msg=kernel.__name__)
 
 
-def test_bands_hold_at_most_band_rows_and_every_worker_gets_one_when_rows_allow():
-    for H in (1, 5, 64, 65, 300, 1080):
-        for workers in (1, 2, 3, 7, 64, 200):
+def test_every_band_has_one_worker_and_bands_spread_over_the_workers():
+    """Bands of at most BAND rows; each band drawn by exactly one worker; with at least
+    as many bands as workers band g is worker g mod workers', with fewer they spread
+    over the whole range of workers (the threads sharing them get alike shares)."""
+    for H in (1, 5, 31, 64, 65, 100, 300, 1080):
+        for workers in (1, 2, 3, 7, 32, 64, 200):
             h = lines_mod._band_rows(H, workers)
             assert 1 <= h <= lines_mod.BAND
-            bands = -(-H // h)
-            assert bands >= min(workers, H) or h == lines_mod.BAND, (H, workers, h)
+            nb = -(-H // h)
+            owner = {}
+            for t in range(workers):
+                g0, step = lines_mod._bands_of(t, nb, workers)
+                for g in range(g0, nb, step):
+                    assert g not in owner, (H, workers, g)
+                    owner[g] = t
+            assert sorted(owner) == list(range(nb)), (H, workers)
+            if nb >= workers:
+                assert all(t == g % workers for g, t in owner.items())
+            else:
+                half = [t < workers // 2 for t in owner.values()]
+                assert abs(sum(half) - (nb - sum(half))) <= 1, (H, workers)

@@ -9,8 +9,9 @@ the two pixels straddling the exact line share its coverage, blended over the im
 The kernels share rows between threads in the one scheme of every kernel: the rows are
 dealt to ``workers`` workers (kernels._config.WORKERS; render passes the thread count), here
 in bands, runs of up to :data:`BAND` rows (:func:`_band_rows`), band g going to worker
-g mod workers (rasterize and to_levels deal runs of one row).  A worker draws its bands one
-after the other, each while it is in cache: every segment that reaches the band, in the
+g mod workers (rasterize and to_levels deal runs of one row; :func:`_bands_of` spreads
+fewer bands than workers).  A worker draws its bands one after the other, each while it
+is in cache: every segment that reaches the band, in the
 serial order, and of it only the run of major-axis pixels whose minor pixel falls in the
 band.  A pixel is a closed form of its major-axis coordinate k (no error term carried
 from the segment's start): Bresenham's minor pixel floor(b + 1/2), Wu's pair floor(b),
@@ -172,16 +173,30 @@ def _prepare_all(rgb, x0, y0, x1, y1, off, reach):
     return kind, seg, rows
 
 
-#: Rows a band (at most): the line kernels deal the rows to workers in bands, band g to
-#: worker g mod workers (:func:`_band_rows`).
+#: Rows a band (at most): the line kernels deal the rows to workers in bands
+#: (:func:`_band_rows`, :func:`_bands_of`).
 BAND = 64
 
 
 @njit(cache=CACHE, inline="always")
 def _band_rows(H, workers):
-    """Rows a band: BAND, or H // workers when that is fewer, so that every worker has a band
-    (of H >= workers rows; one row a band otherwise)."""
-    return max(1, min(BAND, H // workers))
+    """Rows a band: H // workers when that is BAND / 2 to BAND rows (every worker has a
+    band), else BAND (fewer, long bands rather than many short ones: a band costs a run
+    window a segment)."""
+    h = H // workers
+    return h if BAND // 2 <= h <= BAND else BAND
+
+
+@njit(cache=CACHE, inline="always")
+def _bands_of(t, n_bands, workers):
+    """Worker t's bands, as range(first, n_bands, step): bands t, t + workers, ... (band g to
+    worker g mod workers); with fewer bands than workers, the one band g with
+    g workers // n_bands = t, if any, so that the bands spread over all the workers (and
+    over the threads that share them)."""
+    if n_bands >= workers:
+        return t, workers
+    g = (t * n_bands + workers - 1) // workers
+    return (g, n_bands) if g < n_bands and g * workers // n_bands == t else (n_bands, 1)
 
 
 @njit(cache=CACHE, error_model=ERRORS)
@@ -222,15 +237,17 @@ def draw_lines(rgb, x0, y0, x1, y1, colors, workers=WORKERS):
     """Draw segments (x0, y0) -> (x1, y1) (screen pixels, centres at +0.5) into the
     C-contiguous (H, W, 3) uint8 image with colours (n, 3) uint8; later segments over
     earlier ones.  Non-finite endpoints are skipped.  Worker t of ``workers`` draws the
-    pixels of the bands t, t + workers, ... (:func:`_band_rows`)."""
+    pixels of its bands (:func:`_bands_of`)."""
     H, W = rgb.shape[0], rgb.shape[1]
     flat = rgb.reshape(-1)
     kind, seg, rows = _prepare_all(rgb, x0, y0, x1, y1, *BRESENHAM)
     nw = max(1, workers)
     h = _band_rows(H, nw)
+    nb = (H + h - 1) // h
     for t in prange(nw):
         offsets = np.empty(max(H, W), np.uint64)
-        for g in range(t, (H + h - 1) // h, nw):
+        g0, step = _bands_of(t, nb, nw)
+        for g in range(g0, nb, step):
             r0, r1 = g * h, min(H, (g + 1) * h)
             for i in range(len(x0)):
                 if rows[i, 0] >= r1 or rows[i, 1] < r0:
@@ -271,17 +288,18 @@ def draw_lines_wu(rgb, x0, y0, x1, y1, colors, workers=WORKERS):
     every major-axis pixel k the exact line's minor coordinate b splits its coverage
     between pixels floor(b) and floor(b) + 1 (weights 1 - frac, frac), scaled at the two
     ends by the part of pixel k the segment spans; each pixel is blended towards the colour
-    by its weight.  Worker t of ``workers`` draws the pixels of the bands t, t + workers,
-    ... (:func:`_band_rows`)."""
+    by its weight.  Worker t of ``workers`` draws the pixels of its bands (:func:`_bands_of`)."""
     H, W = rgb.shape[0], rgb.shape[1]
     flat = rgb.reshape(-1)
     kind, seg, rows = _prepare_all(rgb, x0, y0, x1, y1, *WU)
     nw = max(1, workers)
     h = _band_rows(H, nw)
+    nb = (H + h - 1) // h
     for t in prange(nw):
         jb = np.empty(max(H, W))
         wb = np.empty((max(H, W), 2))
-        for g in range(t, (H + h - 1) // h, nw):
+        g0, step = _bands_of(t, nb, nw)
+        for g in range(g0, nb, step):
             r0, r1 = g * h, min(H, (g + 1) * h)
             for i in range(len(x0)):
                 if rows[i, 0] >= r1 or rows[i, 1] < r0:
