@@ -6,10 +6,21 @@ minor coordinate rounded from the exact line (the pixels integer Bresenham picks
 endpoints).  ``draw_lines_wu``: Xiaolin Wu's anti-aliased line: at every major-axis pixel
 the two pixels straddling the exact line share its coverage, blended over the image.
 
-The kernels run rows in parallel: the rows are dealt to workers as in every kernel
-(kernels._config.WORKERS: worker t has rows t, t + workers, ...), a worker draws only the
-pixels of its rows, and every pixel sees its segments in the serial order, so the picture
-is the same for any number of workers.
+The kernels share rows between threads in the one scheme of every kernel: the rows are
+dealt to ``workers`` workers (kernels._config.WORKERS; render passes the thread count), here
+in bands, runs of up to :data:`BAND` rows (:func:`_band_rows`), band g going to worker
+g mod workers (rasterize and to_levels deal runs of one row; :func:`_bands_of` spreads
+fewer bands than workers).  A worker draws its bands one after the other, each while it
+is in cache: every segment that reaches the band, in the
+serial order, and of it only the run of major-axis pixels whose minor pixel falls in the
+band.  A pixel is a closed form of its major-axis coordinate k (no error term carried
+from the segment's start): Bresenham's minor pixel floor(b + 1/2), Wu's pair floor(b),
+floor(b) + 1, of the exact line's b = b0 + (k - a0) m.  That floor is monotone in k, so a
+band's pixels are one run, found from the line's crossings of the band's edges and made
+exact at both ends by evaluating the closed form (:func:`_band_window`); the pixel loops
+need no test a pixel, and the picture is the same for any number of workers.  Both
+kernels compute a run's minor pixels (and Wu's weights) in one vectorised loop, then
+write them.
 
 Each segment is first clipped analytically to the screen (in floating point, before any
 conversion to an index), so endpoints at +-1e12 cost only the pixels on the screen, and no
@@ -21,7 +32,7 @@ import numpy as np
 from numba import njit, prange
 from numba import uint64 as U
 
-from ._config import CACHE, WORKERS, first_row, parallel_kernel
+from ._config import CACHE, ERRORS, WORKERS, parallel_kernel
 
 
 @njit(cache=CACHE, inline="always")
@@ -104,160 +115,208 @@ def _prepare(rgb, x0, y0, x1, y1, margin):
     return finite and lo <= hi, a0, b0, a1, b1, nm, x_major, lo, hi, m
 
 
-@njit(cache=CACHE)
-def _prepare_all(rgb, x0, y0, x1, y1, margin):
-    """:func:`_prepare` of every segment: ``kind[i]`` (0 off the screen, 1 x-major,
-    2 y-major) and ``seg[i] = (a0, b0, a1, nm, lo, hi, m)``."""
+@njit(cache=CACHE, inline="always")
+def _minor(k, a0, b0, m, off):
+    """The minor pixel floor(b + off) of major-axis pixel k, b = b0 + (k - a0) m the exact
+    line's minor coordinate: Bresenham's pixel for off = 0.5, the first of Wu's two for
+    off = 0.  Monotone in k (every rounding step is), so the k whose minor pixel lies in a
+    range are a run."""
+    return math.floor(b0 + (k - a0) * m + off)
+
+
+@njit(cache=CACHE, inline="always")
+def _in(q, q0, q1):
+    return q0 <= q <= q1
+
+
+#: A kernel's minor pixels (see :func:`_minor`): Bresenham's pixel floor(b + 1/2), or the
+#: first of Wu's two, floor(b), reaching one pixel further (floor(b) + 1).  Floats, not
+#: booleans, so that both kernels share one compiled :func:`_prepare_all` and
+#: :func:`_band_window` (Numba specialises a callee on a literal boolean).
+BRESENHAM = (0.5, 0.0)
+WU = (0.0, 1.0)
+
+
+@njit(cache=CACHE, error_model=ERRORS)
+def _prepare_all(rgb, x0, y0, x1, y1, off, reach):
+    """:func:`_prepare` of every segment, its range lo..hi cut to exactly the major-axis
+    pixels that draw on the screen (minor pixel floor(b + off), or for Wu (reach 1) that
+    pixel + 1, on it): ``seg[i] = (a0, b0, a1, nm, lo, hi, m, 1 / m)``, ``kind[i]`` (0 draws
+    nothing, 1 x-major, 2 y-major) and ``rows[i] = (first, last)``, the rows segment i
+    draws on ((0, -1) for none)."""
     n = len(x0)
+    q0 = -reach
     kind = np.zeros(n, np.int8)
-    seg = np.empty((n, 7))
+    seg = np.empty((n, 8))
+    rows = np.empty((n, 2), np.int64)
     for i in range(n):
-        ok, a0, b0, a1, b1, nm, x_major, lo, hi, m = _prepare(rgb, x0[i], y0[i], x1[i], y1[i], margin)
-        if ok:
-            kind[i] = 1 if x_major else 2
-            seg[i, 0], seg[i, 1], seg[i, 2], seg[i, 3] = a0, b0, a1, nm
-            seg[i, 4], seg[i, 5], seg[i, 6] = lo, hi, m
-    return kind, seg
+        ok, a0, b0, a1, b1, nm, x_major, lo, hi, m = _prepare(rgb, x0[i], y0[i], x1[i], y1[i], reach)
+        rows[i, 0], rows[i, 1] = 0, -1
+        if not ok:
+            continue
+        while lo <= hi and not _in(_minor(lo, a0, b0, m, off), q0, nm - 1.0):
+            lo += 1.0
+        while hi >= lo and not _in(_minor(hi, a0, b0, m, off), q0, nm - 1.0):
+            hi -= 1.0
+        if lo > hi:
+            continue
+        kind[i] = 1 if x_major else 2
+        seg[i, 0], seg[i, 1], seg[i, 2], seg[i, 3] = a0, b0, a1, nm
+        seg[i, 4], seg[i, 5], seg[i, 6] = lo, hi, m
+        seg[i, 7] = 1.0 / m if m != 0.0 else 0.0
+        if x_major:
+            ra, rb = _minor(lo, a0, b0, m, off), _minor(hi, a0, b0, m, off)
+            rows[i, 0] = int(max(min(ra, rb), 0.0))
+            rows[i, 1] = int(min(max(ra, rb) + reach, nm - 1.0))
+        else:
+            rows[i, 0], rows[i, 1] = int(lo), int(hi)
+    return kind, seg, rows
+
+
+#: Rows a band (at most): the line kernels deal the rows to workers in bands
+#: (:func:`_band_rows`, :func:`_bands_of`).
+BAND = 64
 
 
 @njit(cache=CACHE, inline="always")
-def _unpack(kind, seg, i):
-    """Prepared segment i (see :func:`_prepare_all`): (a0, b0, a1, nm, lo, hi, m, x_major)."""
-    return seg[i, 0], seg[i, 1], seg[i, 2], seg[i, 3], seg[i, 4], seg[i, 5], seg[i, 6], kind[i] == 1
+def _band_rows(H, workers):
+    """Rows a band: H // workers when that is BAND / 2 to BAND rows (every worker has a
+    band), else BAND (fewer, long bands rather than many short ones: a band costs a run
+    window a segment)."""
+    h = H // workers
+    return h if BAND // 2 <= h <= BAND else BAND
 
 
 @njit(cache=CACHE, inline="always")
-def _rows_of(a0, b0, m, lo, hi, nm):
-    """Rows rmin..rmax (clamped to the screen) that an x-major segment's pixels lo..hi can
-    touch: its minor coordinate b0 + (k - a0) m at both ends, with two rows to spare."""
-    va = _clamp(b0 + (lo - a0) * m, -4.0, nm + 4.0)
-    vb = _clamp(b0 + (hi - a0) * m, -4.0, nm + 4.0)
-    rmin = max(int(math.floor(min(va, vb))) - 2, 0)
-    rmax = min(int(math.floor(max(va, vb))) + 3, int(nm) - 1)
-    return rmin, rmax
+def _bands_of(t, n_bands, workers):
+    """Worker t's bands, as range(first, n_bands, step): bands t, t + workers, ... (band g to
+    worker g mod workers); with fewer bands than workers, the one band g with
+    g workers // n_bands = t, if any, so that the bands spread over all the workers (and
+    over the threads that share them)."""
+    if n_bands >= workers:
+        return t, workers
+    g = (t * n_bands + workers - 1) // workers
+    return (g, n_bands) if g < n_bands and g * workers // n_bands == t else (n_bands, 1)
 
 
-@njit(cache=CACHE, inline="always")
-def _row_window(r, a0, b0, m, d_lo, d_hi, lo, hi):
-    """Major-axis pixels k0..k1 (within lo..hi) of an x-major segment whose minor coordinate
-    b0 + (k - a0) m lies in [r + d_lo, r + d_hi), with a pixel to spare at both ends (the
-    caller tests each pixel's row exactly); all of lo..hi for a horizontal segment near r."""
+@njit(cache=CACHE, error_model=ERRORS)
+def _band_window(kind, seg, i, r0, r1, off, reach):
+    """Segment i (see :func:`_prepare_all`) in the band of rows r0..r1 - 1: (a0, b0, a1, m,
+    x_major, k0, k1), the run k0..k1 of its major-axis pixels that draw in the band
+    (k0 > k1: none).  For an x-major segment: those whose minor pixel floor(b + off) is in
+    the band or `reach` rows above it, from the line's crossings of the band's edges, made
+    exact at both ends with :func:`_minor`."""
+    a0, b0, a1, lo, hi, m = seg[i, 0], seg[i, 1], seg[i, 2], seg[i, 4], seg[i, 5], seg[i, 6]
+    if kind[i] == 2:   # the row is k
+        return a0, b0, a1, m, False, max(lo, float(r0)), min(hi, float(r1 - 1))
+    q0, q1 = r0 - reach, r1 - 1.0
     if m == 0.0:
-        if r + d_lo - 1.0 <= b0 <= r + d_hi + 1.0:
-            return int(lo), int(hi)
-        return 1, 0
-    ka = a0 + (r + d_lo - b0) / m
-    kb = a0 + (r + d_hi - b0) / m
-    if ka > kb:
-        ka, kb = kb, ka
-    k0 = max(lo, math.floor(_clamp(ka, lo - 2.0, hi + 2.0)) - 1.0)
-    k1 = min(hi, math.ceil(_clamp(kb, lo - 2.0, hi + 2.0)) + 1.0)
-    return int(k0), int(k1)
+        inside = _in(_minor(lo, a0, b0, m, off), q0, q1)
+        return a0, b0, a1, m, True, (lo if inside else 1.0), (hi if inside else 0.0)
+    ka = a0 + (q0 - off - b0) * seg[i, 7]          # where b + off crosses q0 and q1 + 1
+    kb = a0 + (q1 + 1.0 - off - b0) * seg[i, 7]
+    if m > 0.0:
+        k0 = max(lo, math.ceil(_clamp(ka, lo - 1.0, hi + 1.0)))
+        k1 = min(hi, math.ceil(_clamp(kb, lo - 1.0, hi + 1.0)) - 1.0)
+    else:
+        k0 = max(lo, math.floor(_clamp(kb, lo - 1.0, hi + 1.0)) + 1.0)
+        k1 = min(hi, math.floor(_clamp(ka, lo - 1.0, hi + 1.0)))
+    while k0 > lo and _in(_minor(k0 - 1.0, a0, b0, m, off), q0, q1):
+        k0 -= 1.0
+    while k0 <= hi and not _in(_minor(k0, a0, b0, m, off), q0, q1):
+        k0 += 1.0
+    while k1 < hi and _in(_minor(k1 + 1.0, a0, b0, m, off), q0, q1):
+        k1 += 1.0
+    while k1 >= lo and not _in(_minor(k1, a0, b0, m, off), q0, q1):
+        k1 -= 1.0
+    return a0, b0, a1, m, True, k0, k1
 
 
-@parallel_kernel()
+@parallel_kernel(error_model=ERRORS)
 def draw_lines(rgb, x0, y0, x1, y1, colors, workers=WORKERS):
     """Draw segments (x0, y0) -> (x1, y1) (screen pixels, centres at +0.5) into the
     C-contiguous (H, W, 3) uint8 image with colours (n, 3) uint8; later segments over
     earlier ones.  Non-finite endpoints are skipped.  Worker t of ``workers`` draws the
-    pixels of rows t, t + workers, ...."""
-    W = rgb.shape[1]
+    pixels of its bands (:func:`_bands_of`)."""
+    H, W = rgb.shape[0], rgb.shape[1]
     flat = rgb.reshape(-1)
-    kind, seg = _prepare_all(rgb, x0, y0, x1, y1, 0.0)
+    kind, seg, rows = _prepare_all(rgb, x0, y0, x1, y1, *BRESENHAM)
     nw = max(1, workers)
+    h = _band_rows(H, nw)
+    nb = (H + h - 1) // h
     for t in prange(nw):
-        for i in range(len(x0)):
-            if kind[i] == 0:
-                continue
-            a0, b0, a1, nm, lo, hi, m, x_major = _unpack(kind, seg, i)
-            c0, c1, c2 = colors[i, 0], colors[i, 1], colors[i, 2]
-            sk, sj = _strides(x_major, W)
-            if x_major:   # the row is the minor coordinate: this worker's rows, each the
-                # pixels k whose rounded minor coordinate is that row
-                rmin, rmax = _rows_of(a0, b0, m, lo, hi, nm)
-                for r in range(first_row(rmin, t, nw), rmax + 1, nw):
-                    k0, k1 = _row_window(r, a0, b0, m, -0.5, 0.5, lo, hi)
-                    for k in range(k0, k1 + 1):
-                        b = math.floor(b0 + (k - a0) * m + 0.5)
-                        if b != r:
-                            continue
-                        _put_at(flat, U(k) * sk + U(r) * sj, c0, c1, c2)
-            else:         # the row is k: this worker's rows
-                for k in range(first_row(int(lo), t, nw), int(hi) + 1, nw):
-                    b = math.floor(b0 + (k - a0) * m + 0.5)
-                    if b < 0.0 or b > nm - 1.0:
-                        continue
-                    _put_at(flat, U(k) * sk + U(int(b)) * sj, c0, c1, c2)
+        offsets = np.empty(max(H, W), np.uint64)
+        g0, step = _bands_of(t, nb, nw)
+        for g in range(g0, nb, step):
+            r0, r1 = g * h, min(H, (g + 1) * h)
+            for i in range(len(x0)):
+                if rows[i, 0] >= r1 or rows[i, 1] < r0:
+                    continue
+                a0, b0, a1, m, x_major, k0, k1 = _band_window(kind, seg, i, r0, r1, *BRESENHAM)
+                sk, sj = _strides(x_major, W)
+                # the pixels' offsets first (a loop that vectorises), then the stores
+                ka, n = int(k0), int(k1 - k0) + 1
+                for q in range(n):
+                    offsets[q] = U(ka + q) * sk + U(int(_minor(ka + q, a0, b0, m, 0.5))) * sj
+                c0, c1, c2 = colors[i, 0], colors[i, 1], colors[i, 2]
+                for q in range(n):
+                    _put_at(flat, offsets[q], c0, c1, c2)
 
 
 @njit(cache=CACHE, inline="always")
-def _wu_weights(k, a0, a1, b0, m):
-    """Xiaolin Wu at major-axis pixel k: (ok, j, w0, w1), the minor pixel j = floor(b) under
-    the exact line and the weights of pixels j and j + 1 (ok False: k is past an end)."""
-    span = min(a1, k + 0.5) - max(a0, k - 0.5)
-    if a1 == a0:
-        span = 1.0
-    if span <= 0.0:
-        return False, 0.0, 0.0, 0.0
-    span = min(span, 1.0)
-    b = b0 + (k - a0) * m
-    j = math.floor(b)
-    frac = b - j
-    return True, j, (1.0 - frac) * span, frac * span
+def _wu_run(jb, wb, k0, n, a0, a1, b0, m):
+    """Xiaolin Wu at major-axis pixels k0 .. k0 + n - 1: jb[q] = j = floor(b), the minor pixel
+    under the exact line, and wb[q, 0], wb[q, 1], the coverage of pixels j and j + 1
+    (1 - frac, frac), scaled by the part of pixel k the segment spans (0 past an end: blending
+    by 0 leaves a pixel as it is); branch-free, so the loop vectorises."""
+    point = a1 == a0
+    for q in range(n):
+        k = k0 + q
+        span = min(a1, k + 0.5) - max(a0, k - 0.5)
+        span = 1.0 if point else min(max(span, 0.0), 1.0)
+        b = b0 + (k - a0) * m
+        j = math.floor(b)
+        frac = b - j
+        jb[q] = j
+        wb[q, 0] = (1.0 - frac) * span
+        wb[q, 1] = frac * span
 
 
-@njit(cache=CACHE, inline="always")
-def _wu_pixel(flat, o, sj, k, a0, a1, b0, m, f0, f1, f2, lo_j, hi_j):
-    """Wu's two pixels j, j + 1 at major-axis pixel k, those within lo_j..hi_j (o: the byte
-    offset of minor pixel 0)."""
-    ok, j, w0, w1 = _wu_weights(k, a0, a1, b0, m)
-    if not ok:
-        return
-    # unsigned and modular: for j = -1, o + sj is still pixel j + 1 = 0
-    o = o + U(int(j)) * sj
-    if lo_j <= j <= hi_j:
-        _blend_at(flat, o, f0, f1, f2, w0)
-    if lo_j <= j + 1.0 <= hi_j:
-        _blend_at(flat, o + sj, f0, f1, f2, w1)
-
-
-@njit(cache=CACHE, inline="always")
-def _wu_row_pixel(flat, o, k, a0, a1, b0, m, f0, f1, f2, r):
-    """Wu's pixel in row r at major-axis pixel k (byte offset o), if the line covers it."""
-    ok, j, w0, w1 = _wu_weights(k, a0, a1, b0, m)
-    if not ok:
-        return
-    if j == r:
-        _blend_at(flat, o, f0, f1, f2, w0)
-    elif j + 1.0 == r:
-        _blend_at(flat, o, f0, f1, f2, w1)
-
-
-@parallel_kernel()
+@parallel_kernel(error_model=ERRORS)
 def draw_lines_wu(rgb, x0, y0, x1, y1, colors, workers=WORKERS):
     """Anti-aliased segments (Xiaolin Wu) into a C-contiguous (H, W, 3) uint8 image: at
     every major-axis pixel k the exact line's minor coordinate b splits its coverage
     between pixels floor(b) and floor(b) + 1 (weights 1 - frac, frac), scaled at the two
     ends by the part of pixel k the segment spans; each pixel is blended towards the colour
-    by its weight.  Worker t of ``workers`` draws the pixels of rows t, t + workers, ...."""
-    W = rgb.shape[1]
+    by its weight.  Worker t of ``workers`` draws the pixels of its bands (:func:`_bands_of`)."""
+    H, W = rgb.shape[0], rgb.shape[1]
     flat = rgb.reshape(-1)
-    kind, seg = _prepare_all(rgb, x0, y0, x1, y1, 1.0)
+    kind, seg, rows = _prepare_all(rgb, x0, y0, x1, y1, *WU)
     nw = max(1, workers)
+    h = _band_rows(H, nw)
+    nb = (H + h - 1) // h
     for t in prange(nw):
-        for i in range(len(x0)):
-            if kind[i] == 0:
-                continue
-            a0, b0, a1, nm, lo, hi, m, x_major = _unpack(kind, seg, i)
-            f0, f1, f2 = float(colors[i, 0]), float(colors[i, 1]), float(colors[i, 2])
-            sk, sj = _strides(x_major, W)
-            if x_major:   # rows are minor pixels: this worker's rows, each the pixels k
-                # whose pair of rows floor(b), floor(b) + 1 holds it
-                rmin, rmax = _rows_of(a0, b0, m, lo, hi, nm)
-                for r in range(first_row(rmin, t, nw), rmax + 1, nw):
-                    k0, k1 = _row_window(r, a0, b0, m, -1.0, 1.0, lo, hi)
-                    for k in range(k0, k1 + 1):
-                        _wu_row_pixel(flat, U(k) * sk + U(r) * sj, k, a0, a1, b0, m, f0, f1, f2, r)
-            else:         # the row is k: this worker's rows
-                for k in range(first_row(int(lo), t, nw), int(hi) + 1, nw):
-                    _wu_pixel(flat, U(k) * sk, sj, k, a0, a1, b0, m, f0, f1, f2, 0.0, nm - 1.0)
+        jb = np.empty(max(H, W))
+        wb = np.empty((max(H, W), 2))
+        g0, step = _bands_of(t, nb, nw)
+        for g in range(g0, nb, step):
+            r0, r1 = g * h, min(H, (g + 1) * h)
+            for i in range(len(x0)):
+                if rows[i, 0] >= r1 or rows[i, 1] < r0:
+                    continue
+                a0, b0, a1, m, x_major, k0, k1 = _band_window(kind, seg, i, r0, r1, *WU)
+                ka, n = int(k0), int(k1 - k0) + 1
+                _wu_run(jb, wb, ka, n, a0, a1, b0, m)
+                # the run has j in q0 - 1 .. q1, the band's rows or the screen's columns:
+                # of the pair j, j + 1 only j can fall below them, only j + 1 above
+                q0, q1 = (float(r0), r1 - 1.0) if x_major else (0.0, seg[i, 3] - 1.0)
+                f0, f1, f2 = float(colors[i, 0]), float(colors[i, 1]), float(colors[i, 2])
+                sk, sj = _strides(x_major, W)
+                for q in range(n):
+                    j = jb[q]
+                    # unsigned and modular: for j = -1, o + sj is still pixel j + 1 = 0
+                    o = U(ka + q) * sk + U(int(j)) * sj
+                    if j >= q0:
+                        _blend_at(flat, o, f0, f1, f2, wb[q, 0])
+                    if j + 1.0 <= q1:
+                        _blend_at(flat, o + sj, f0, f1, f2, wb[q, 1])
