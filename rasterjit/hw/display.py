@@ -43,6 +43,8 @@ SYNC_RETRY = 0.25    # longest wait for a HELLO before SYNC is sent again, s
 MAX_RESETS = 8       # device resets in a row, with no packet acknowledged between, before giving up
 MAX_SIDE = 4096      # the largest panel side this host renders for
 _POLL = 0.003        # serial read timeout; _receive loops until its own deadline
+_NAP = 0.0005        # sleep while polling for an answer less than _POLL before a deadline, s
+NOISY = 1e-4         # a measured byte error rate above this makes the line lossy (PROTOCOL 7.3, 7.4)
 
 
 class LinkError(RuntimeError):
@@ -207,6 +209,7 @@ class _Inflight:
     sent_at: float = 0.0      # when that transmission was written
     tries: int = 0
     probe: bool = False       # an EOF sent to learn whether the frame is done
+    pending: int = 0          # its transmissions still expecting an answer
 
 
 @dataclass
@@ -218,6 +221,7 @@ class _Out:
     nbytes: int
     sent_at: float
     first: bool               # the packet's first transmission (Karn: only these time the RTT)
+    item: _Inflight | None = None
 
 
 class Display:
@@ -245,6 +249,8 @@ class Display:
         self._last_done: int | None = None
         self._done = False
         self._outstanding: deque[_Out] = deque()
+        self._rate = baudrate / 10.0   # bytes a second the line carries (8N1)
+        self._line_free = 0.0          # when the bytes written so far have left, by that rate
         self._rtt = _Rtt(cap=min(RTO_MAX, max(RTO_MIN, timeout / 8)))
         self._errors = _ErrorRate()
         self._synced = False
@@ -406,7 +412,7 @@ class Display:
         while True:
             if not inflight and (eof or len(plan)):
                 self._timer_from = time.monotonic()   # the timer runs from the first packet out
-            self._send_ready(plan, eof, inflight, retx, stats)
+            wake = self._send_ready(plan, eof, inflight, retx, stats)
             if self._done and not eof and not len(plan):
                 return
             now = time.monotonic()
@@ -414,7 +420,7 @@ class Display:
             if now >= give_up:
                 raise LinkTimeout(self._stuck(inflight, stats))
             timer = self._timer_from + self._wait()
-            for ptype, _, payload in self._receive(min(timer, give_up)):
+            for ptype, _, payload in self._receive(min(timer, give_up, wake)):
                 self._on_response(ptype, payload, inflight, retx, stats)
             if self._done and not eof and not len(plan):
                 return
@@ -429,14 +435,22 @@ class Display:
                 self._timer_from = now
 
     def _stuck(self, inflight: dict[int, _Inflight], stats: FrameStats) -> str:
-        what = (f"{len(inflight)} packets unacknowledged" if inflight
+        unacked = sum(not i.probe for i in inflight.values())   # a probe EOF asks, it carries nothing
+        what = (f"{unacked} packets unacknowledged" if unacked
                 else "every packet acknowledged but the frame never reported done")
         return (f"device at {self.url} made no progress for {self.timeout:g} s ({what}, "
                 f"{stats.retransmits} retransmits, {stats.resets} resets)")
 
-    def _send_ready(self, plan: FramePlan, eof: list[bytes], inflight, retx, stats: FrameStats) -> None:
+    def _send_ready(self, plan: FramePlan, eof: list[bytes], inflight, retx, stats: FrameStats) -> float:
         """Resend what was lost and fits the window (one write), then fill the credit window,
-        writing each new packet as soon as it is coded, so the link is busy while the next is made."""
+        writing each new packet as soon as it is coded, so the link is busy while the next is made.
+
+        On a lossy line, a line that would idle (the window full or the frame all sent)
+        carries second copies of the packets still unanswered, the longest unanswered first,
+        one at a time (PROTOCOL 7.3): a lost packet or answer at the window's low edge or at
+        the frame's end is then made good without waiting for a timer.  Returns when to call
+        again for the next copy (``inf``: only when an answer comes)."""
+        lossy = self._errors.rate() > NOISY
         out: list[bytes] = []
         for seq in list(retx):
             item = inflight.get(seq)
@@ -468,6 +482,17 @@ class Display:
                              probe=ptype == P.T_EOF and self._probing)
             inflight[seq] = item
             self._write(self._send(seq, item, stats))
+        if not lossy or not inflight:
+            return math.inf
+        if self._line_free > time.monotonic():
+            return self._line_free                # a copy, if one is due, when the line is idle
+        spare = [s for s, i in inflight.items() if i.pending <= 1 and s not in retx and not self._too_long(i)]
+        if spare:
+            seq = min(spare, key=lambda q: inflight[q].order)   # the longest unanswered first
+            self._write(self._send(seq, inflight[seq], stats))
+            return self._line_free
+        return math.inf
+
     def _too_long(self, item: _Inflight) -> bool:
         """A RECT in flight that the line's error rate now makes too long to send again as
         it is (re-cut before the EOF goes: every packet of a frame precedes its EOF)."""
@@ -485,9 +510,10 @@ class Display:
         self._order += 1
         item.order = self._order
         item.sent_at = time.monotonic()
-        self._outstanding.append(_Out(seq, self._order, len(item.wire), item.sent_at, item.tries == 0))
+        self._outstanding.append(_Out(seq, self._order, len(item.wire), item.sent_at, item.tries == 0, item))
         stats.retransmits += item.tries > 0
         item.tries += 1
+        item.pending += 1
         stats.wire_bytes += len(item.wire)
         stats.packets += 1
         return item.wire
@@ -514,25 +540,14 @@ class Display:
         return rtt.rto
 
     def _expired(self, inflight: dict[int, _Inflight], retx: list[int], now: float) -> None:
-        """The RTO expired with no answer: every transmission older than the RTO drew none.
-        On a line that loses bytes to noise rather than to congestion each of them is as
-        good as lost, so all go again at once (the oldest first) and count as losses in
-        the error rate, which shrinks the packets that follow."""
-        rto = self._wait()
-        keep: deque[_Out] = deque()
-        for o in self._outstanding:
-            item = inflight.get(o.seq)
-            if now - o.sent_at < rto * 0.99:
-                keep.append(o)
-            elif item is not None and item.order == o.order:
-                self._errors.record(o.nbytes, True)
-                if o.seq not in retx:
-                    retx.append(o.seq)
-        self._outstanding = keep
-        oldest = min(inflight, key=lambda q: (q - self._next_seq) & 0xFFFF)
-        if oldest not in retx and inflight[oldest].order not in {o.order for o in keep}:
-            retx.insert(0, oldest)
-        self._adapt_packet_size()
+        """The timer expired with no answer: resend the unacknowledged packet whose latest
+        transmission is the oldest (RFC 6298 5.4).  Its answer settles, by the FIFO rule
+        (PROTOCOL 7.3), every transmission before it, and those still unacknowledged go
+        again then; nothing counts as lost until an answer proves it, so a late answer
+        (a busy device, a loaded host) neither shrinks the packets nor floods the line."""
+        waiting = [q for q in inflight if q not in retx]
+        if waiting:
+            retx.insert(0, min(waiting, key=lambda q: inflight[q].order))
 
     def _on_response(self, ptype: int, payload: bytes, inflight, retx, stats: FrameStats) -> None:
         """Handle one packet from the device."""
@@ -591,12 +606,14 @@ class Display:
             return   # an answer to a transmission already written off
         while out:
             o = out.popleft()
+            if o.item is not None:
+                o.item.pending -= 1
             item = inflight.get(o.seq)
             latest = item is not None and item.order == o.order
             if seq is not None and o.seq == seq:
                 self._errors.record(o.nbytes, False)   # it got through
-                if o.first:
-                    self._rtt.sample(now - o.sent_at)
+                if o.first and o.item is not None and o.item.tries == 1:
+                    self._rtt.sample(now - o.sent_at)  # Karn: never a packet sent twice
                 break
             self._errors.record(o.nbytes, True)
             if latest and o.seq not in retx:
@@ -612,6 +629,7 @@ class Display:
         import serial
         try:
             self.ser.write(data)
+            self._line_free = max(self._line_free, time.monotonic()) + len(data) / self._rate
         except serial.SerialTimeoutException:
             if time.monotonic() >= (self._progress_at + self.timeout if deadline is None else deadline):
                 raise LinkTimeout(f"writing to {self.url} blocked for more than {self.timeout:g} s") from None
@@ -628,9 +646,13 @@ class Display:
             if remaining <= 0:
                 return got
             try:
+                waiting = self.ser.in_waiting
+                if not waiting and remaining < _POLL:
+                    time.sleep(min(remaining, _NAP))   # a read would block past the deadline
+                    continue
                 if self.ser.timeout != _POLL:
                     self.ser.timeout = _POLL   # fixed: re-setting it costs a tcsetattr a call
-                data = self.ser.read(max(1, self.ser.in_waiting))
+                data = self.ser.read(max(1, waiting))
             except (OSError, serial.SerialException) as e:
                 raise LinkError(f"reading from {self.url} failed: {e}") from None
             for raw in self._splitter.feed(data):

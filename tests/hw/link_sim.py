@@ -34,6 +34,9 @@ class Clock:
     def advance_to(self, t: float) -> None:
         self.t = max(self.t, t)
 
+    def sleep(self, seconds: float) -> None:
+        self.t += max(1e-6, seconds)   # a real sleep always takes a while (and t + tiny may equal t)
+
 
 class SimLine:
     """A serial port to ``device`` (anything with ``feed(bytes)`` that answers through the

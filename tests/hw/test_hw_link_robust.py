@@ -29,7 +29,7 @@ SLACK = 0.02   # the driver's read poll (3 ms) and one write's time on the simul
 @pytest.fixture
 def clock(monkeypatch):
     c = Clock()
-    monkeypatch.setattr(display_module, "time", types.SimpleNamespace(monotonic=c.monotonic))
+    monkeypatch.setattr(display_module, "time", types.SimpleNamespace(monotonic=c.monotonic, sleep=c.sleep))
     return c
 
 
@@ -322,7 +322,8 @@ def test_chaos_both_ways_every_frame_exact(clock, seed):
     stalls: an animation loop that catches LinkError puts every frame on the panel."""
     faults = FaultConfig(corrupt=0.004, drop=0.004, duplicate=0.002, garbage=0.0005,
                          answer_corrupt=0.004, answer_drop=0.004, answer_duplicate=0.002,
-                         answer_garbage=0.0005, reset_prob=0.001, stall_prob=0.005, stall_ms=300, seed=seed)
+                         answer_garbage=0.0005, reset_prob=0.001, reset_after=(200,), stall_prob=0.005,
+                         stall_ms=300, seed=seed)
     b = board(clock, faults)
     disp = display(b, timeout=5.0)
     failures = 0
