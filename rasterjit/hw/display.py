@@ -44,6 +44,7 @@ MAX_RESETS = 8       # device resets in a row, with no packet acknowledged betwe
 MAX_SIDE = 4096      # the largest panel side this host renders for
 _POLL = 0.003        # serial read timeout; _receive loops until its own deadline
 _NAP = 0.0005        # sleep while polling for an answer less than _POLL before a deadline, s
+MAX_PENDING = 3      # on a lossy line, copies stop at this many transmissions of a packet awaiting answers
 NOISY = 1e-4         # a measured byte error rate above this makes the line lossy (PROTOCOL 7.3, 7.4)
 
 
@@ -446,10 +447,11 @@ class Display:
         writing each new packet as soon as it is coded, so the link is busy while the next is made.
 
         On a lossy line, a line that would idle (the window full or the frame all sent)
-        carries second copies of the packets still unanswered, the longest unanswered first,
-        one at a time (PROTOCOL 7.3): a lost packet or answer at the window's low edge or at
-        the frame's end is then made good without waiting for a timer.  Returns when to call
-        again for the next copy (``inf``: only when an answer comes)."""
+        carries copies of the packets still unanswered, the longest unanswered first, one at
+        a time, up to ``MAX_PENDING`` transmissions of a packet awaiting answers (PROTOCOL
+        7.3): a lost packet or answer at the window's low edge or at the frame's end is then
+        made good without waiting for a timer.  Returns when to call again for the next copy
+        (``inf``: only when an answer comes)."""
         lossy = self._errors.rate() > NOISY
         out: list[bytes] = []
         for seq in list(retx):
@@ -486,7 +488,7 @@ class Display:
             return math.inf
         if self._line_free > time.monotonic():
             return self._line_free                # a copy, if one is due, when the line is idle
-        spare = [s for s, i in inflight.items() if i.pending <= 1 and s not in retx and not self._too_long(i)]
+        spare = [s for s, i in inflight.items() if i.pending < MAX_PENDING and s not in retx and not self._too_long(i)]
         if spare:
             seq = min(spare, key=lambda q: inflight[q].order)   # the longest unanswered first
             self._write(self._send(seq, inflight[seq], stats))
