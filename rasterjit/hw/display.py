@@ -223,6 +223,7 @@ class _Out:
     sent_at: float
     first: bool               # the packet's first transmission (Karn: only these time the RTT)
     item: _Inflight | None = None
+    overdue: bool = False     # a timer expired over it: it no longer holds back copies
 
 
 class Display:
@@ -546,10 +547,17 @@ class Display:
         transmission is the oldest (RFC 6298 5.4).  Its answer settles, by the FIFO rule
         (PROTOCOL 7.3), every transmission before it, and those still unacknowledged go
         again then; nothing counts as lost until an answer proves it, so a late answer
-        (a busy device, a loaded host) neither shrinks the packets nor floods the line."""
+        (a busy device, a loaded host) does not shrink the packets.  Transmissions older
+        than the wait no longer count against ``MAX_PENDING``: on a very noisy line, where
+        most answers are lost, the idle line then carries their packets again."""
         waiting = [q for q in inflight if q not in retx]
         if waiting:
             retx.insert(0, min(waiting, key=lambda q: inflight[q].order))
+        wait = self._wait()
+        for o in self._outstanding:   # overdue: an idle line may copy their packets again
+            if not o.overdue and now - o.sent_at >= wait * 0.99 and o.item is not None:
+                o.overdue = True
+                o.item.pending -= 1
 
     def _on_response(self, ptype: int, payload: bytes, inflight, retx, stats: FrameStats) -> None:
         """Handle one packet from the device."""
@@ -608,7 +616,7 @@ class Display:
             return   # an answer to a transmission already written off
         while out:
             o = out.popleft()
-            if o.item is not None:
+            if o.item is not None and not o.overdue:
                 o.item.pending -= 1
             item = inflight.get(o.seq)
             latest = item is not None and item.order == o.order
