@@ -489,7 +489,8 @@ class Display:
             return math.inf
         if self._line_free > time.monotonic():
             return self._line_free                # a copy, if one is due, when the line is idle
-        spare = [s for s, i in inflight.items() if i.pending < MAX_PENDING and s not in retx and not self._too_long(i)]
+        spare = [s for s, i in inflight.items()
+                 if i.pending < MAX_PENDING and s not in retx and not self._too_long(i)]
         if spare:
             seq = min(spare, key=lambda q: inflight[q].order)   # the longest unanswered first
             self._write(self._send(seq, inflight[seq], stats))

@@ -374,3 +374,43 @@ def test_best_packet_size_maximises_the_goodput_bound():
         assert bound(n, p) >= max(bound(k, p) for k in range(1, 5000)) * 0.999
     assert best_packet_size(0.0, 1024) == 1024 and best_packet_size(0.5, 1024) == 24
     assert best_packet_size(0.01, 20) == 20
+
+
+def test_on_a_noisy_line_idle_copies_make_good_most_losses_without_a_timer(clock):
+    """Issue 14: at 1 % both ways a lost packet or answer at the window's edge or the frame's
+    end is made good by a copy sent while the line would idle, not by waiting for a timer
+    (the driver without copies waited out about two expiries a frame here)."""
+    faults = FaultConfig(corrupt=0.005, drop=0.005, answer_corrupt=0.005, answer_drop=0.005, seed=21)
+    b = board(clock, faults)
+    disp = display(b, timeout=5.0)
+    f = frames(31)
+    disp.show(f[0])
+    stats = [disp.show(g) for g in f[1:]]
+    assert np.array_equal(b.panel(), f[-1])
+    assert sum(s.retransmits for s in stats) > 100          # the line is lossy
+    assert sum(s.timeouts for s in stats) <= len(stats) // 4
+
+
+def test_late_answers_on_a_clean_line_neither_shrink_the_packets_nor_flood_the_line(clock):
+    """A device whose answers come late (a loaded host or board) makes the timer expire;
+    an expiry resends one packet and proves nothing lost, so the packets stay at the
+    device's maximum and the retransmits stay few."""
+    b = board(clock)
+    real_tx = b.line.tx
+    rng = np.random.default_rng(5)
+
+    def late_tx(data):
+        if rng.random() < 0.05:
+            b.line._back_free += 0.08     # this answer, and those behind it, 80 ms late
+        real_tx(data)
+
+    b.line.tx = late_tx
+    b.device.tx = late_tx
+    disp = display(b)
+    f = frames(40)
+    for g in f:
+        stats = disp.show(g)
+        assert np.array_equal(b.panel(), g)
+    assert disp.totals.timeouts > 0                         # the timer did expire
+    assert stats.packet_size == 1024
+    assert disp.totals.retransmits <= 2 * disp.totals.timeouts
