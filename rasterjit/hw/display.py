@@ -46,6 +46,7 @@ _POLL = 0.003        # serial read timeout; _receive loops until its own deadlin
 _NAP = 0.0005        # sleep while polling for an answer less than _POLL before a deadline, s
 MAX_PENDING = 3      # on a lossy line, copies stop at this many transmissions of a packet awaiting answers
 NOISY = 1e-4         # a measured byte error rate above this makes the line lossy (PROTOCOL 7.3, 7.4)
+COPY_SHARE = 0.15    # idle-line copies when at least this share of transmissions draws no answer
 
 
 class LinkError(RuntimeError):
@@ -158,6 +159,10 @@ class _ErrorRate:
         self.count = self.count * k + 1
         self.lost = self.lost * k + lost
         self.bytes = self.bytes * k + nbytes + ANSWER
+
+    def share(self) -> float:
+        """The share of transmissions that drew no answer."""
+        return self.lost / self.count
 
     def rate(self) -> float:
         """Per-byte error rate: the loss fraction ``f`` of transmissions of mean length ``L``
@@ -447,7 +452,8 @@ class Display:
         """Resend what was lost and fits the window (one write), then fill the credit window,
         writing each new packet as soon as it is coded, so the link is busy while the next is made.
 
-        On a lossy line, a line that would idle (the window full or the frame all sent)
+        When at least ``COPY_SHARE`` of the transmissions draw no answer, a line that would
+        idle (the window full or the frame all sent)
         carries copies of the packets still unanswered, the longest unanswered first, one at
         a time, up to ``MAX_PENDING`` transmissions of a packet awaiting answers (PROTOCOL
         7.3): a lost packet or answer at the window's low edge or at the frame's end is then
@@ -485,7 +491,7 @@ class Display:
                              probe=ptype == P.T_EOF and self._probing)
             inflight[seq] = item
             self._write(self._send(seq, item, stats))
-        if not lossy or not inflight:
+        if not lossy or not inflight or self._errors.share() < COPY_SHARE:
             return math.inf
         if self._line_free > time.monotonic():
             return self._line_free                # a copy, if one is due, when the line is idle
