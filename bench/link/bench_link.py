@@ -241,9 +241,10 @@ def _noisy_markdown(result: dict) -> list[str]:
               "The machine was shared with other jobs during the run (2 cores), so the fps are noisier "
               "than the byte counts. Smaller packets code the same frame in more data bytes (the qoi565 "
               "state starts afresh in every packet), so goodput / clean is above fps / clean at high p. "
-              "Where the goal is missed (1 %) the time goes to waits for answers: the device holds 8 "
-              "packets, so a lost packet or answer at the window's low edge stalls it until the host "
-              "learns of the loss, and the frame's last answers are lost as often as any.", ""]
+              "Where the goal is missed the time goes to waits for answers: the device holds 8 packets "
+              "(8 x 52 bytes, 4.5 ms of line at 1 %), so when answers come late (the emulator and the host "
+              "share the machine's cores with other jobs; median round trip 3.8 ms, 90th percentile 9 ms "
+              "measured at 1 % on a loaded machine) the window, not the line, limits.", ""]
     return lines
 
 
