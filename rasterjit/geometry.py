@@ -93,6 +93,21 @@ class Grid(NamedTuple):
     gitems: np.ndarray      # int64 box indices whose shadow covers a ground-map cell
 
 
+class Rays(NamedTuple):
+    """What the shadow rays read: the cubes (Boxes) and their grid (Grid), in one flat record
+    (a parallel kernel's loop takes no tuple of tuples)."""
+
+    lo: np.ndarray
+    hi: np.ndarray
+    eps: np.ndarray
+    geo: np.ndarray
+    dims: np.ndarray
+    cells: np.ndarray
+    items: np.ndarray
+    gcells: np.ndarray
+    gitems: np.ndarray
+
+
 class View(NamedTuple):
     """The camera as the compiled set-up takes it (normalised units)."""
 
@@ -142,6 +157,11 @@ class FramePlan:
     @property
     def n_polygons(self) -> int:
         return len(self.polygons.r0)
+
+    def rays(self) -> Rays | None:
+        """The raster kernel's ``rays``: the cubes and their grid when shadow rays are cast,
+        else None (the kernel's build for None has no shadow rays compiled in)."""
+        return Rays(*self.boxes, *self.grid) if self.shadow_mode == SHADOW_RAYS else None
 
 
 class Camera:

@@ -210,7 +210,7 @@ def _rasterize(g: geometry.FramePlan, threads: int, stages: list[str]) -> _Pass:
     shadow = buffers.empty((H, W), np.bool_)
     shade = buffers.empty((H, W), g.ft)
     lo, hi = _kernel(kernels.rasterize, threads)(face, shadow, shade, f, g.mode, g.shading,
-                                                 g.shadow_mode, g.shadows, g.boxes, g.grid, g.K, g.ft,
+                                                 g.shadow_mode, g.shadows, g.rays(), g.K, g.ft,
                                                  _workers(threads))
     stages.append(_STAGE[g.mode])
     if g.shadow_mode != kernels.NO_SHADOWS:

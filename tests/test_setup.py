@@ -30,7 +30,7 @@ def test_the_transform_by_T_is_numpys_bit_for_bit():
         for n in (1, 2, 3, 4, 9, 500):
             p = rng.standard_normal((n, 3)) * 10.0 ** rng.uniform(-3, 3, (n, 1))
             expect = pl.to_viewer(T, p)
-            got = np.array([ks.viewer(R, t, x, y, z, n == 1) for x, y, z in p])
+            got = np.array([(ks.viewer_point if n == 1 else ks.viewer)(R, t, x, y, z) for x, y, z in p])
             assert np.array_equal(got, expect), (eye, n)
 
 

@@ -274,15 +274,18 @@ def _shadow_polygons_row(fr, shr, sr, row, yc, poly_id, spoly, first, items):
 
 
 @njit(cache=CACHE, error_model=ERRORS)
-def _shadow_rays_row(fr, izr, shr, sr, yc, poly_id, K, sp, boxes, grid, ft):
+def _shadow_rays_row(fr, izr, shr, sr, yc, poly_id, K, sp, rays, ft):
     """Exact shadows: a shadow ray from the surface point under every lit pixel of the row
     (K_c shade > 0 in some channel) to the light; a pixel whose ray passes through any cube's
     interior (other than its own, which is convex) gets no direct light.  Cubes shadow the
     ground and each other.  Which cubes a ray is tested against comes from the scene's
-    ``grid`` (kernels.shadowgrid.build): those it can hit, so the same pixels as testing
-    every cube; a lit ground pixel under no cube's shadow casts no ray."""
+    grid (kernels.shadowgrid.build): those it can hit, so the same pixels as testing every
+    cube; a lit ground pixel under no cube's shadow casts no ray.  ``rays``: geometry.Rays,
+    the cubes and their grid."""
     eye, light, ray0, ray_u, ray_v = sp.eye, sp.light, sp.ray0, sp.ray_u, sp.ray_v
-    lo, hi, eps = boxes.lo, boxes.hi, boxes.eps
+    lo, hi, eps = rays.lo, rays.hi, rays.eps
+    geo, dims, cells, items, gcells, gitems = rays.geo, rays.dims, rays.cells, rays.items, \
+        rays.gcells, rays.gitems
     half = ft(0.5)
     one = ft(1.0)
     zero = ft(0.0)
@@ -290,7 +293,6 @@ def _shadow_rays_row(fr, izr, shr, sr, yc, poly_id, K, sp, boxes, grid, ft):
     t_max = one - t_min
     # machine epsilon of ft (float32's 1 + 1e-10 rounds to 1)
     ulp = 1.1920928955078125e-07 if one + ft(1e-10) == one else 2.220446049250313e-16
-    geo, dims, cells, items, gcells, gitems = grid
     march = marches(dims)   # a scene of few boxes tests them all
     for col in range(len(fr)):
         f = fr[col]
@@ -400,7 +402,7 @@ def _store_surface(out, shr, rs, rf, n_runs):
 
 
 @parallel_kernel(error_model=ERRORS)
-def rasterize(face, shadow, shade, polys, mode, sp, shadow_mode, spoly, boxes, grid, K, ft, workers):
+def rasterize(face, shadow, shade, polys, mode, sp, shadow_mode, spoly, rays, K, ft, workers):
     """Visibility, diffuse shading, shadows and the frame's intensity range in one pass over
     the rows (each row's depth and shade stay in a row buffer, in cache, and never go to
     memory).
@@ -412,8 +414,11 @@ def rasterize(face, shadow, shade, polys, mode, sp, shadow_mode, spoly, boxes, g
     start, r0, r1, plane, poly_id).  mode is IDS (visibility only) or a shading mode of
     :func:`shade_row` (``sp`` its arrays, geometry.Shading); shadow_mode SHADOW_POLYGONS
     fills the shadow polygons ``spoly`` (geometry.Outlines: vx, vy, start, r0, r1) on the
-    ground, SHADOW_RAYS casts a ray a lit pixel against the cubes ``boxes``
-    (geometry.Boxes: lo, hi, eps).
+    ground; ``rays`` (geometry.Rays: the cubes and their grid, kernels.shadowgrid.build),
+    when it is not None, casts a ray a lit pixel against the cubes, and shadow_mode is
+    SHADOW_RAYS.  ``rays`` is None for every other frame, and Numba
+    then prunes the shadow rays' branch before typing it: the shadow rays are compiled
+    only into the build for frames that cast them (~40 % of the kernel's compile time).
     Returns (I_min, I_max) of I_c = K[id, c] shade over every channel of every surface pixel
     (``K`` the reflectivity by id; products in precision ft); (inf, -inf) in mode IDS or
     when no surface covers a pixel centre.  Worker t of ``workers`` (one a thread) does rows
@@ -459,8 +464,8 @@ def rasterize(face, shadow, shade, polys, mode, sp, shadow_mode, spoly, boxes, g
                 shade_row(mode, rs, rf, n_runs, shr, yc, vx, vy, start, plane, sp, ft)
                 if shadow_mode == SHADOW_POLYGONS:
                     _shadow_polygons_row(fr, shr, sr, row, yc, poly_id, spoly, sfirst, sitems)
-                elif shadow_mode == SHADOW_RAYS:
-                    _shadow_rays_row(fr, izr, shr, sr, yc, poly_id, K, sp, boxes, grid, ft)
+                elif rays is not None:
+                    _shadow_rays_row(fr, izr, shr, sr, yc, poly_id, K, sp, rays, ft)
                 a, b = _row_range(rs, rf, n_runs, shr, poly_id, K, a, b)
                 _store_surface(shade[row], shr, rs, rf, n_runs)
             copy_into(face[row], 0, fr, 0, W)

@@ -11,7 +11,7 @@ functions reproduce its numbers bit for bit, roundings included:
 
 - T is applied as NumPy's matrix product does it here (OpenBLAS, fused multiply-adds): a
   block of points as ``fma(z, r2, fma(y, r1, x r0))``, a single point (a matrix-vector
-  product) as ``fma(z, r2, fma(x, r0, y r1))`` (:func:`viewer`);
+  product) as ``fma(z, r2, fma(x, r0, y r1))`` (:func:`viewer`, :func:`viewer_point`);
 - sums of three terms are taken left to right, as NumPy sums a short axis;
 - edge crossings come from the edge's endpoints in a canonical (lexicographic) order, so two
   polygons sharing an edge share the clipped vertex (pipeline.clip_by_distance).
@@ -43,23 +43,36 @@ def fma(typingctx, a, b, c):
 
 
 @njit(cache=CACHE, error_model=ERRORS)
-def rotate(R, x, y, z, single):
-    """R p, rounded as NumPy's ``p @ R.T`` rounds a block of points (single False) or one
-    point (single True, a matrix-vector product)."""
-    if single:
-        return (fma(z, R[0, 2], fma(x, R[0, 0], fma(y, R[0, 1], 0.0))),
-                fma(z, R[1, 2], fma(x, R[1, 0], fma(y, R[1, 1], 0.0))),
-                fma(z, R[2, 2], fma(x, R[2, 0], fma(y, R[2, 1], 0.0))))
+def rotate(R, x, y, z):
+    """R p, rounded as NumPy's ``p @ R.T`` rounds a block of points."""
     return (fma(z, R[0, 2], fma(y, R[0, 1], fma(x, R[0, 0], 0.0))),
             fma(z, R[1, 2], fma(y, R[1, 1], fma(x, R[1, 0], 0.0))),
             fma(z, R[2, 2], fma(y, R[2, 1], fma(x, R[2, 0], 0.0))))
 
 
 @njit(cache=CACHE, error_model=ERRORS)
-def viewer(R, t, x, y, z, single):
+def rotate_point(R, x, y, z):
+    """R p, rounded as NumPy's ``p @ R.T`` rounds one point (a matrix-vector product)."""
+    return (fma(z, R[0, 2], fma(x, R[0, 0], fma(y, R[0, 1], 0.0))),
+            fma(z, R[1, 2], fma(x, R[1, 0], fma(y, R[1, 1], 0.0))),
+            fma(z, R[2, 2], fma(x, R[2, 0], fma(y, R[2, 1], 0.0))))
+
+
+# The block and the single-point rounding are two functions rather than one with a flag:
+# a flag given as a constant would compile a specialisation of its own for each value.
+
+@njit(cache=CACHE, error_model=ERRORS)
+def viewer(R, t, x, y, z):
     """World (normalised) -> viewer coordinates, R p + t (seed eq. 1-b; R, t: T's rotation
-    and translation), rounded as NumPy's ``p @ R.T + t`` (see rotate)."""
-    a, b, c = rotate(R, x, y, z, single)
+    and translation), rounded as NumPy's ``p @ R.T + t`` for a block of points (rotate)."""
+    a, b, c = rotate(R, x, y, z)
+    return a + t[0], b + t[1], c + t[2]
+
+
+@njit(cache=CACHE, error_model=ERRORS)
+def viewer_point(R, t, x, y, z):
+    """:func:`viewer` rounded as NumPy's ``p @ R.T + t`` for one point (rotate_point)."""
+    a, b, c = rotate_point(R, x, y, z)
     return a + t[0], b + t[1], c + t[2]
 
 
@@ -85,6 +98,33 @@ def diffuse_factor(px, py, pz, nx, ny, nz, Ps):
     if math.isnan(g):
         g = 0.0
     return min(g, I_LIMIT)
+
+
+@njit(cache=CACHE, error_model=ERRORS)
+def stable_order(key):
+    """The indices that sort key (1-D, no NaN) ascending, equal keys in index order: what
+    ``np.argsort(key, kind="stable")`` gives, by a bottom-up merge sort (Numba's own
+    compiles for about a second of a cold start)."""
+    n = len(key)
+    a = np.arange(n)
+    b = np.empty(n, np.int64)
+    w = 1
+    while w < n:
+        for lo in range(0, n, 2 * w):
+            mid = min(lo + w, n)
+            hi = min(lo + 2 * w, n)
+            i, j = lo, mid
+            for k in range(lo, hi):
+                # the left run's element first on a tie: stable
+                if i < mid and (j >= hi or key[a[j]] >= key[a[i]]):
+                    b[k] = a[i]
+                    i += 1
+                else:
+                    b[k] = a[j]
+                    j += 1
+        a, b = b, a
+        w *= 2
+    return a
 
 
 @njit(cache=CACHE, error_model=ERRORS)
@@ -178,9 +218,9 @@ def project_polygons(pv, counts, groups, va, near, D, s, W, H):
     start = np.zeros(m + 1, np.int64)
     src = np.empty(m, np.int64)
     P = np.empty((cap, 3))
-    A = np.empty((cap, max(na, 1)))[:, :na]
+    A = np.empty((cap, na))
     Q = np.empty((cap, 3))
-    B = np.empty((cap, max(na, 1)))[:, :na]
+    B = np.empty((cap, na))
     uv = np.empty((cap, 2))
     at = np.empty((cap, 3))
     uv2 = np.empty((cap, 2))
@@ -269,17 +309,17 @@ def project_polygons(pv, counts, groups, va, near, D, s, W, H):
 
 
 @njit(cache=CACHE, error_model=ERRORS)
-def _rows(uv, start, H):
-    """The row range r0:r1 each polygon may cover: rows whose centres lie in [min v, max v],
-    clipped to the screen (pipeline's fill rule)."""
+def _rows(vy, start, H):
+    """The row range r0:r1 each polygon may cover: rows whose centres lie in [min v, max v]
+    (vy: the vertices' v), clipped to the screen (pipeline's fill rule)."""
     n = len(start) - 1
     r0 = np.empty(n, np.int64)
     r1 = np.empty(n, np.int64)
     for f in range(n):
-        lo = hi = uv[start[f], 1]
+        lo = hi = vy[start[f]]
         for i in range(start[f] + 1, start[f + 1]):
-            lo = min(lo, uv[i, 1])
-            hi = max(hi, uv[i, 1])
+            lo = min(lo, vy[i])
+            hi = max(hi, vy[i])
         r0[f] = int(min(max(np.ceil(lo - 0.5), 0.0), float(H)))
         r1[f] = int(min(max(np.ceil(hi - 0.5), 0.0), float(H)))
     return r0, r1
@@ -295,11 +335,15 @@ def setup_outlines(pw, counts, groups, view):
     pv = np.empty((m, kmax, 3))
     for i in range(m):
         for k in range(counts[i]):
-            pv[i, k, 0], pv[i, k, 1], pv[i, k, 2] = viewer(R, t, pw[i, k, 0], pw[i, k, 1], pw[i, k, 2], False)
+            pv[i, k, 0], pv[i, k, 1], pv[i, k, 2] = viewer(R, t, pw[i, k, 0], pw[i, k, 1], pw[i, k, 2])
     va = np.empty((m, kmax, 0))
-    uv, at, start, src = project_polygons(pv, counts, groups, va, near, D, s, W, H)
-    r0, r1 = _rows(uv, start, H)
-    return uv[:, 0].copy(), uv[:, 1].copy(), start, r0, r1
+    # counts and groups copied: the host's are read-only, and project_polygons is compiled
+    # for the writable arrays setup_faces passes (one build, not two)
+    uv, at, start, src = project_polygons(pv, counts.copy(), groups.copy(), va, near, D, s, W, H)
+    vx = uv[:, 0].copy()
+    vy = uv[:, 1].copy()
+    r0, r1 = _rows(vy, start, H)
+    return vx, vy, start, r0, r1
 
 
 @njit(cache=CACHE, error_model=ERRORS)
@@ -327,7 +371,7 @@ def setup_faces(lo, hi, K, ground, Ps, shading, limit, view):
         gy = max(max(lo[b, 1] - eye[1], 0.0), eye[1] - hi[b, 1])
         gz = max(max(lo[b, 2] - eye[2], 0.0), eye[2] - hi[b, 2])
         d2[b] = gx * gx + gy * gy + gz * gz
-    order = np.argsort(d2, kind="mergesort")
+    order = stable_order(d2)
     cap = 6 * nb + ng
     pw = np.empty((cap, 4, 3))
     nrm = np.empty((cap, 3))
@@ -365,7 +409,7 @@ def setup_faces(lo, hi, K, ground, Ps, shading, limit, view):
     pv = np.empty((m, 4, 3))
     for i in range(m):
         for k in range(4):
-            pv[i, k, 0], pv[i, k, 1], pv[i, k, 2] = viewer(R, t, pw[i, k, 0], pw[i, k, 1], pw[i, k, 2], False)
+            pv[i, k, 0], pv[i, k, 1], pv[i, k, 2] = viewer(R, t, pw[i, k, 0], pw[i, k, 1], pw[i, k, 2])
             if shading == 1:
                 va[i, k, 0] = diffuse_factor(pw[i, k, 0], pw[i, k, 1], pw[i, k, 2],
                                              nrm[i, 0], nrm[i, 1], nrm[i, 2], Ps)
@@ -385,8 +429,12 @@ def setup_faces(lo, hi, K, ground, Ps, shading, limit, view):
     kept = 0
     for f in range(n):
         i = src[f]
-        nvx, nvy, nvz = rotate(R, nrm[i, 0], nrm[i, 1], nrm[i, 2], single)
-        ax, ay, az = viewer(R, t, pw[i, 0, 0], pw[i, 0, 1], pw[i, 0, 2], single)
+        if single:
+            nvx, nvy, nvz = rotate_point(R, nrm[i, 0], nrm[i, 1], nrm[i, 2])
+            ax, ay, az = viewer_point(R, t, pw[i, 0, 0], pw[i, 0, 1], pw[i, 0, 2])
+        else:
+            nvx, nvy, nvz = rotate(R, nrm[i, 0], nrm[i, 1], nrm[i, 2])
+            ax, ay, az = viewer(R, t, pw[i, 0, 0], pw[i, 0, 1], pw[i, 0, 2])
         dv = nvx * ax + nvy * ay + nvz * az
         sDd = sD * dv
         plane[f, 0] = nvx / sDd
@@ -435,10 +483,7 @@ def setup_faces(lo, hi, K, ground, Ps, shading, limit, view):
         n_dot_r[o] = (nrm[i, 0] * (Ps[0] - pw[i, 0, 0]) + nrm[i, 1] * (Ps[1] - pw[i, 0, 1])
                       + nrm[i, 2] * (Ps[2] - pw[i, 0, 2]))
         o += 1
-    uvk = np.empty((nv_kept, 2))
-    uvk[:, 0] = vx
-    uvk[:, 1] = vy
-    r0, r1 = _rows(uvk, kstart, H)
+    r0, r1 = _rows(vy, kstart, H)
     return vx, vy, kstart, r0, r1, kplane, poly_id, refl, vI, vIz, pscale, value, n_dot_r
 
 
@@ -464,13 +509,13 @@ def setup_segments(axes, axis_end, axis_colors, ray_a, ray_b, ray_color, Ps, mar
     m = 0
     for i in range(n):
         if i < na:
-            ax, ay, az = viewer(R, t, 0.0, 0.0, 0.0, False)
+            ax, ay, az = viewer(R, t, 0.0, 0.0, 0.0)
             bx, by, bz = viewer(R, t, axis_end if i == 0 else 0.0, axis_end if i == 1 else 0.0,
-                                axis_end if i == 2 else 0.0, False)
+                                axis_end if i == 2 else 0.0)
         else:
             j = i - na
-            ax, ay, az = viewer(R, t, ray_a[j, 0], ray_a[j, 1], ray_a[j, 2], False)
-            bx, by, bz = viewer(R, t, ray_b[j, 0], ray_b[j, 1], ray_b[j, 2], False)
+            ax, ay, az = viewer(R, t, ray_a[j, 0], ray_a[j, 1], ray_a[j, 2])
+            bx, by, bz = viewer(R, t, ray_b[j, 0], ray_b[j, 1], ray_b[j, 2])
         da, db = az - near, bz - near
         if da < 0.0 and db < 0.0:
             continue
@@ -487,7 +532,7 @@ def setup_segments(axes, axis_end, axis_colors, ray_a, ray_b, ray_color, Ps, mar
             col[m, c] = axis_colors[i, c] if i < na else ray_color[c]
         m += 1
     for li in range(nl):
-        lx, ly, lz = viewer(R, t, Ps[li, 0], Ps[li, 1], Ps[li, 2], True)
+        lx, ly, lz = viewer_point(R, t, Ps[li, 0], Ps[li, 1], Ps[li, 2])
         if lz > near:
             u, v = screen(lx, ly, lz, D, s, W, H)
             cu, cv = np.floor(u) + 0.5, np.floor(v) + 0.5   # a pixel centre: exact diagonals
@@ -612,20 +657,44 @@ def _general_shadow(lo, hi, Ps, square, out):
     return k
 
 
-@njit(cache=CACHE, error_model=ERRORS)
-def shadow_hulls(lo, hi, Ps, square):
+def shadow_hulls(lo: np.ndarray, hi: np.ndarray, Ps: np.ndarray,
+                 square: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Each box's shadow on the ground square from the point light Ps
     (pipeline.ground_shadow_hulls, with its roundings): a light strictly above a box casts
     the convex hull of the vertices' shadow points (seed eqs. 1, 5), the vertices on the
     cone's facets in angular order about their mean, clipped to the square (4, 2); a box
     with a vertex level with or above the light takes the general path (_general_shadow).
     Returns the world polygons (pw (m, k, 3), counts (m,)) of the boxes that cast one, in
-    order of vertex count, then of box."""
+    order of vertex count, then of box.  Three kernels: the general path is compiled only
+    for a scene that needs it (a light level with or below a cube's top)."""
+    pts, counts, general = _hulls_below(lo, hi, Ps, square)
+    if general.any():
+        _hulls_general(lo, hi, Ps, square, general, pts, counts)
+    return _pack_hulls(pts, counts)
+
+
+@njit(cache=CACHE, error_model=ERRORS)
+def _hulls_general(lo, hi, Ps, square, general, pts, counts):
+    """The shadows of the boxes marked ``general`` (a vertex level with or above the light)
+    into pts, counts (see _hulls_below), by _general_shadow."""
+    blo = np.empty(3)
+    for b in range(lo.shape[0]):
+        if general[b]:
+            blo[0], blo[1], blo[2] = lo[b, 0], lo[b, 1], max(lo[b, 2], 0.0)
+            counts[b] = _general_shadow(blo, hi[b], Ps, square, pts[b])
+
+
+@njit(cache=CACHE, error_model=ERRORS)
+def _hulls_below(lo, hi, Ps, square):
+    """The shadows of the boxes strictly below the light (shadow_hulls): box b's polygon is
+    pts[b, :counts[b]] (counts < 3: none); general[b] marks the boxes above the ground with
+    a vertex level with or above the light, left for _hulls_general."""
     n = lo.shape[0]
     zs = Ps[2]
     cap = 4 + 28
     pts = np.zeros((n, cap, 2))
     counts = np.zeros(n, np.int64)
+    general = np.zeros(n, np.bool_)
     I, J = _pairs()
     xlo = min(min(square[0, 0], square[1, 0]), min(square[2, 0], square[3, 0]))
     xhi = max(max(square[0, 0], square[1, 0]), max(square[2, 0], square[3, 0]))
@@ -649,10 +718,10 @@ def shadow_hulls(lo, hi, Ps, square):
     for b in range(n if zs > 0.0 else 0):
         if not hi[b, 2] > 0.0:
             continue
-        blo[0], blo[1], blo[2] = lo[b, 0], lo[b, 1], max(lo[b, 2], 0.0)
         if not hi[b, 2] < zs:
-            counts[b] = _general_shadow(blo, hi[b], Ps, square, pts[b])
+            general[b] = True
             continue
+        blo[0], blo[1], blo[2] = lo[b, 0], lo[b, 1], max(lo[b, 2], 0.0)
         for c in range(8):
             for a in range(3):
                 v[c, a] = blo[a] + BOX_CORNERS[c, a] * (hi[b, a] - blo[a]) - Ps[a]
@@ -675,7 +744,7 @@ def shadow_hulls(lo, hi, Ps, square):
         cy /= max(cnt, 1)
         if cnt < 3:
             continue
-        k = 0
+        k = np.int64(0)   # not the literal 0: _clip_step would compile for it too
         inside = True
         for c in range(8):   # the members by angle about their mean (insertion sort)
             if not member[c]:
@@ -710,7 +779,14 @@ def shadow_hulls(lo, hi, Ps, square):
         for j in range(k):
             pts[b, j, 0], pts[b, j, 1] = P[j, 0], P[j, 1]
         counts[b] = k
-    # the boxes that cast a shadow, by vertex count (stable), as world polygons on z = 0
+    return pts, counts, general
+
+
+@njit(cache=CACHE, error_model=ERRORS)
+def _pack_hulls(pts, counts):
+    """The boxes' shadows pts[b, :counts[b]] that have 3 vertices or more, by vertex count
+    (stable), as world polygons on z = 0: (pw (m, k, 3), counts (m,))."""
+    n = pts.shape[0]
     kmax = 0
     m = 0
     for b in range(n):
@@ -765,7 +841,7 @@ def fit_extent(lo, hi, extra, R, t, D, near):
         else:
             j = i - 8 * nb
             x, y, z = extra[j, 0], extra[j, 1], extra[j, 2]
-        vx, vy, vz = viewer(R, t, x, y, z, single)
+        vx, vy, vz = viewer_point(R, t, x, y, z) if single else viewer(R, t, x, y, z)
         if vz > near:
             px = abs(D * vx / vz)
             py = abs(D * vy / vz)
