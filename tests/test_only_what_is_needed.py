@@ -25,8 +25,16 @@ ROOT = Path(__file__).resolve().parent.parent
 SHADING_STAGES = {"raster_flat", "raster_gouraud", "raster_exact"}
 SHADOW_STAGES = {"fill_shadow", "shadow_rays"}
 POST_KERNELS = {"to_levels", "resolve"}
-#: The compiled set-up (rasterjit.kernels.setup): faces, shadow outlines, segments.
-SETUP_KERNELS = {"setup_faces", "setup_outlines", "setup_segments"}
+#: The compiled set-up's stages (rasterjit.kernels.setup): faces, shadow outlines, segments.
+SETUP_KERNELS = {"faces_in_view", "project_plain", "pack_faces", "outlines_in_view", "setup_segments"}
+#: The set-up's stage kernels that are not in rasterjit.kernels' namespace, which the probe
+#: reports too: the face and outline stages, the projection with and without clipping, the
+#: shadow hulls' kernels.
+SETUP_STAGES = ("faces_in_view", "screen_bounds", "project_plain", "project_clipped", "pack_faces",
+                "outlines_in_view", "_hulls_below", "_hulls_general", "_pack_hulls")
+#: What a scene compiles only when it needs it: clipping at the near plane or the guard band,
+#: the shadow of a cube reaching the light's height.
+COLD_PATHS = {"project_clipped", "_hulls_general"}
 
 #: Runs in a fresh interpreter: renders the scene given as JSON (a scene dict of the TOML
 #: schema plus render() options) and prints the compiled signatures of every kernel.
@@ -40,6 +48,7 @@ frame = rj.render(rj.scene_from_dict(job["scene"]), **job["options"])
 if job["read"]:
     frame.ids, frame.intensity
 kernels = {name: obj for name, obj in vars(K).items() if isinstance(obj, numba.core.dispatcher.Dispatcher)}
+kernels.update({name: getattr(K.setup, name) for name in job["stages"]})
 twins = {name: k.serial for name, k in kernels.items() if hasattr(k, "serial")}
 print(json.dumps({"signatures": {name: len(k.signatures) + (len(twins[name].signatures) if name in twins else 0)
                                  for name, k in sorted(kernels.items())},
@@ -58,7 +67,8 @@ def probe(tmp_path: Path, scene: dict, read: bool = False, **options) -> dict:
     assert not any(cache.iterdir())
     # two threads whatever the machine, so that threads=2 exists
     env = dict(os.environ, NUMBA_CACHE_DIR=str(cache), NUMBA_NUM_THREADS="2")
-    r = subprocess.run([sys.executable, "-c", PROBE, json.dumps({"scene": scene, "options": options, "read": read})],
+    r = subprocess.run([sys.executable, "-c", PROBE, json.dumps({"scene": scene, "options": options, "read": read,
+                                                         "stages": SETUP_STAGES})],
                        cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-3000:]
     return json.loads(r.stdout.strip().splitlines()[-1])
@@ -111,8 +121,12 @@ def test_a_scene_without_light_runs_no_shading_shadow_or_post_kernel(tmp_path):
         assert not set(stages) & (SHADING_STAGES | SHADOW_STAGES)
         assert "draw_lines" not in got and "draw_lines_wu" not in got
         # only the faces' set-up, the visibility pass and at most the frame's arrays
-        assert "setup_faces" in got and not got & {"setup_outlines", "setup_segments"}, sig
-        assert got <= {"setup_faces", "rasterize", "finish", "ids_of"}, sig
+        assert {"faces_in_view", "pack_faces"} <= got, sig
+        assert not got & {"outlines_in_view", "setup_segments", "_hulls_below"}, sig
+        # (fitted without the light, the scene is drawn larger: the ground reaches past the
+        # guard band and is clipped)
+        assert got <= {"faces_in_view", "screen_bounds", "project_plain", "project_clipped",
+                       "pack_faces", "rasterize", "finish", "ids_of"}, sig
         assert stages == ["raster_ids"]
 
 
@@ -122,8 +136,21 @@ def test_the_full_scene_compiles_what_it_uses_once(tmp_path):
     sig, stages = compiled(tmp_path, FULL)
     assert {"rasterize", "to_levels", "draw_lines"} | SETUP_KERNELS <= used(sig)
     assert not used(sig) & {"draw_lines_wu", "resolve", "finish", "ids_of", "fill_flat"}
+    assert not used(sig) & COLD_PATHS, sig   # nothing of it is clipped; the light is high
     assert all(n <= 1 for n in sig.values()), sig
     assert stages[:2] == ["raster_gouraud", "fill_shadow"]
+
+
+def test_clipping_and_a_light_level_with_a_cube_compile_their_paths(tmp_path):
+    """The negative control of the cold paths: a camera just above a cube (the ground runs
+    behind it, through the near plane) and a light level with the cube's top compile the
+    clipping projection and the general shadow hull, each once."""
+    scene = {"camera": {"eye": [50, 50, 110.001]}, "screen": {"width": 65, "height": 49, "scale": 0.5},
+             "light": {"position": [-50, 50, 110]}, "ground": {"size": 400},
+             "cube": [{"corner": [0, 0, 10], "size": 100}]}
+    sig, stages = compiled(tmp_path, scene)
+    assert COLD_PATHS <= used(sig) and sig["project_clipped"] == 1 and sig["_hulls_general"] == 1, sig
+    assert "fill_shadow" in stages
 
 
 def test_a_frame_on_one_thread_compiles_only_the_serial_kernels(tmp_path):

@@ -178,8 +178,8 @@ def _bounds(uv, n):
     return u0, v0, u1, v1
 
 
-@njit(cache=CACHE, error_model=ERRORS)
-def project_polygons(pv, counts, groups, va, near, D, s, W, H):
+def project_polygons(pv: np.ndarray, counts: np.ndarray, groups: np.ndarray, va: np.ndarray,
+                     near: float, D: float, s: float, W: int, H: int) -> tuple:
     """Near-plane clipping, projection, the screen test and guard-band clipping of m convex
     polygons in viewer coordinates (polygon i is pv[i, :counts[i]] with one per-vertex
     attribute va[i, :counts[i]], linear in viewer space; na = va.shape[2] is 0 or 1).
@@ -188,15 +188,27 @@ def project_polygons(pv, counts, groups, va, near, D, s, W, H):
     cut by the near plane, then those reaching past the guard band, then the rest, each in
     index order (the host set-up's order, which decides depth ties).  Returns (uv (nv, 2),
     attrs (nv, 3): the attribute I, I/z_v and 1/z_v at each vertex (linear on the screen),
-    start (n + 1,), src (n,): the input polygon of each output polygon)."""
+    start (n + 1,), src (n,): the input polygon of each output polygon).
+
+    Clipping is a kernel of its own (project_clipped), run, and compiled, only when some
+    polygon on the screen needs it; a frame that needs none (most frames, and the demo) is
+    projected by project_plain, in index order: the order above when no polygon is clipped."""
+    zmin, uvb, clip = screen_bounds(pv, counts, near, D, s, W, H)
+    if clip:
+        return project_clipped(pv, counts, groups, va, near, D, s, W, H, zmin, uvb)
+    return project_plain(pv, counts, va, D, s, W, H, uvb)
+
+
+@njit(cache=CACHE, error_model=ERRORS)
+def screen_bounds(pv, counts, near, D, s, W, H):
+    """For project_polygons: each polygon's nearest z_v (zmin), the screen bounds (u0, v0,
+    u1, v1) of those in front of the near plane (uvb) and whether any polygon needs clipping
+    (cut by the near plane, or on the screen and reaching past the guard band)."""
     m = pv.shape[0]
-    kmax = pv.shape[1]
-    cap = kmax + 5                      # the near plane adds a vertex, each of 4 sides one more
-    na = va.shape[2]
     g = GUARD_BAND * max(W, H)
-    box = (-g, -g, W + g, H + g)
     zmin = np.empty(m)
-    uvb = np.empty((m, 4))              # screen bounds (u0, v0, u1, v1) of the unclipped ones
+    uvb = np.empty((m, 4))
+    clip = False
     for i in range(m):
         z = pv[i, 0, 2]
         for k in range(1, counts[i]):
@@ -213,6 +225,53 @@ def project_polygons(pv, counts, groups, va, near, D, s, W, H):
                 v0 = min(v0, v)
                 v1 = max(v1, v)
             uvb[i, 0], uvb[i, 1], uvb[i, 2], uvb[i, 3] = u0, v0, u1, v1
+            if ((u0 < -g or v0 < -g or u1 > W + g or v1 > H + g)
+                    and _meets_screen(u0, v0, u1, v1, W, H)):
+                clip = True
+        else:
+            clip = True
+    return zmin, uvb, clip
+
+
+@njit(cache=CACHE, error_model=ERRORS)
+def project_plain(pv, counts, va, D, s, W, H, uvb):
+    """project_polygons for polygons of which none needs clipping: those on the screen,
+    projected, in index order."""
+    m = pv.shape[0]
+    na = va.shape[2]
+    nv = 0
+    for i in range(m):
+        nv += counts[i]
+    out_uv = np.empty((nv, 2))
+    out_at = np.empty((nv, 3))
+    start = np.zeros(m + 1, np.int64)
+    src = np.empty(m, np.int64)
+    n_out = 0
+    nv = 0
+    for i in range(m):
+        if not _meets_screen(uvb[i, 0], uvb[i, 1], uvb[i, 2], uvb[i, 3], W, H):
+            continue
+        for j in range(counts[i]):
+            out_uv[nv, 0], out_uv[nv, 1] = screen(pv[i, j, 0], pv[i, j, 1], pv[i, j, 2], D, s, W, H)
+            I = va[i, j, 0] if na else 0.0
+            iz = 1.0 / pv[i, j, 2]
+            out_at[nv, 0], out_at[nv, 1], out_at[nv, 2] = I, I * iz, iz
+            nv += 1
+        src[n_out] = i
+        n_out += 1
+        start[n_out] = nv
+    return out_uv[:nv], out_at[:nv], start[:n_out + 1], src[:n_out]
+
+
+@njit(cache=CACHE, error_model=ERRORS)
+def project_clipped(pv, counts, groups, va, near, D, s, W, H, zmin, uvb):
+    """project_polygons with near-plane and guard-band clipping (zmin, uvb: screen_bounds)."""
+    m = pv.shape[0]
+    kmax = pv.shape[1]
+    cap = kmax + 5                      # the near plane adds a vertex, each of 4 sides one more
+    na = va.shape[2]
+    g = GUARD_BAND * max(W, H)
+    box = (-g, -g, W + g, H + g)
     out_uv = np.empty((m * cap, 2))
     out_at = np.empty((m * cap, 3))
     start = np.zeros(m + 1, np.int64)
@@ -325,29 +384,35 @@ def _rows(vy, start, H):
     return r0, r1
 
 
-@njit(cache=CACHE, error_model=ERRORS)
-def setup_outlines(pw, counts, groups, view):
+def setup_outlines(pw: np.ndarray, counts: np.ndarray, groups: np.ndarray, view) -> tuple:
     """The shadow polygons on the ground (world polygons pw[i, :counts[i]], grouped by
     groups) seen through ``view`` (geometry.View), projected and clipped: (vx, vy, start,
     r0, r1) for the shadow fill."""
-    R, t, near, D, s, W, H = view.R, view.t, view.near, view.D, view.scale, view.W, view.H
+    pv = outlines_in_view(pw, counts, view.R, view.t)
+    # counts and groups copied: the host's are read-only, and the projection kernels are
+    # compiled for the writable arrays setup_faces passes (one build each, not two)
+    uv, at, start, src = project_polygons(pv, counts.copy(), groups.copy(),
+                                          np.empty((pw.shape[0], pw.shape[1], 0)), view.near,
+                                          view.D, view.scale, view.W, view.H)
+    vx = np.ascontiguousarray(uv[:, 0])
+    vy = np.ascontiguousarray(uv[:, 1])
+    r0, r1 = _rows(vy, start, view.H)
+    return vx, vy, start, r0, r1
+
+
+@njit(cache=CACHE, error_model=ERRORS)
+def outlines_in_view(pw, counts, R, t):
+    """The world polygons pw[i, :counts[i]] in viewer coordinates (setup_outlines)."""
     m, kmax = pw.shape[0], pw.shape[1]
     pv = np.empty((m, kmax, 3))
     for i in range(m):
         for k in range(counts[i]):
             pv[i, k, 0], pv[i, k, 1], pv[i, k, 2] = viewer(R, t, pw[i, k, 0], pw[i, k, 1], pw[i, k, 2])
-    va = np.empty((m, kmax, 0))
-    # counts and groups copied: the host's are read-only, and project_polygons is compiled
-    # for the writable arrays setup_faces passes (one build, not two)
-    uv, at, start, src = project_polygons(pv, counts.copy(), groups.copy(), va, near, D, s, W, H)
-    vx = uv[:, 0].copy()
-    vy = uv[:, 1].copy()
-    r0, r1 = _rows(vy, start, H)
-    return vx, vy, start, r0, r1
+    return pv
 
 
-@njit(cache=CACHE, error_model=ERRORS)
-def setup_faces(lo, hi, K, ground, Ps, shading, limit, view):
+def setup_faces(lo: np.ndarray, hi: np.ndarray, K: np.ndarray, ground: np.ndarray, Ps: np.ndarray,
+                shading: int, limit: float, view) -> tuple:
     """The visible faces of the boxes [lo, hi] (n, 3) (reflectivity K by id), nearest box
     first, then the ground quad ground (g, 4, 3), g = 0 or 1, seen through ``view``
     (geometry.View), as packed screen polygons.
@@ -359,9 +424,22 @@ def setup_faces(lo, hi, K, ground, Ps, shading, limit, view):
     Returns (vx, vy, start, r0, r1, plane, poly_id, refl, vI, vIz, pscale, value, n_dot_r):
     the polygons (see rasterjit.kernels.raster), the reflectivity of each, the corner
     factors (I, I/z_v times pscale), pscale = the z_v of each polygon's nearest vertex, the
-    centre factor and n . (P_s - corner) (exact shading)."""
-    R, t, eye, near = view.R, view.t, view.eye, view.near
-    D, s, W, H = view.D, view.scale, view.W, view.H
+    centre factor and n . (P_s - corner) (exact shading).  Three stages: faces_in_view,
+    project_polygons, pack_faces."""
+    pw, nrm, ids, pv, counts, groups, va, centre = faces_in_view(lo, hi, ground, Ps, shading,
+                                                                 view.R, view.t, view.eye)
+    uv, at, start, src = project_polygons(pv, counts, groups, va, view.near, view.D, view.scale,
+                                          view.W, view.H)
+    return pack_faces(uv, at, start, src, pw, nrm, ids, K, Ps, centre, limit, view.R, view.t,
+                      view.D, view.scale, view.W, view.H)
+
+
+@njit(cache=CACHE, error_model=ERRORS)
+def faces_in_view(lo, hi, ground, Ps, shading, R, t, eye):
+    """setup_faces's first stage: the front faces of the boxes (nearest box first) and the
+    ground as world quads pw (m, 4, 3) with their normals nrm and ids, in viewer coordinates
+    pv, with counts (all 4), groups (all 0), the corner factors va (m, 4, 1) and the centre
+    factors."""
     nb = lo.shape[0]
     ng = ground.shape[0]
     # the boxes by distance from the eye to the box (stable: the scene's order on ties)
@@ -418,7 +496,13 @@ def setup_faces(lo, hi, K, ground, Ps, shading, limit, view):
             cy = (((pw[i, 0, 1] + pw[i, 1, 1]) + pw[i, 2, 1]) + pw[i, 3, 1]) / 4.0
             cz = (((pw[i, 0, 2] + pw[i, 1, 2]) + pw[i, 2, 2]) + pw[i, 3, 2]) / 4.0
             centre[i] = diffuse_factor(cx, cy, cz, nrm[i, 0], nrm[i, 1], nrm[i, 2], Ps)
-    uv, at, start, src = project_polygons(pv, counts, groups, va, near, D, s, W, H)
+    return pw, nrm, ids, pv, counts, groups, va, centre
+
+
+@njit(cache=CACHE, error_model=ERRORS)
+def pack_faces(uv, at, start, src, pw, nrm, ids, K, Ps, centre, limit, R, t, D, s, W, H):
+    """setup_faces's last stage: the depth plane of every projected polygon, the edge-on
+    ones left out, packed with their diffuse values (see setup_faces)."""
     n = len(src)
     # depth planes 1/z_v = A u + B v + C through each face's first corner (T as for a
     # single point when there is one polygon, as the host's matrix product does)
