@@ -5,7 +5,8 @@ kernels' precision, and the stages the scene needs) and runs those stages: no li
 diffuse or shadow stage; no ground, no shadow fill; no lines, no line kernel; one sample a
 pixel, no supersampling pass.  Kernels that are not run are never compiled (the shading
 and shadow stages are modes of the one raster kernel, kernels.rasterize, which skips what a
-scene does not need at run time).
+scene does not need at run time; the shadow rays are compiled into it only for frames that
+cast them, see geometry.FramePlan.rays).
 """
 from __future__ import annotations
 

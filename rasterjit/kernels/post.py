@@ -88,7 +88,7 @@ def _levels_run(lv, shr, c0, c1, k0, k1, k2, fl, gain, lo):
             lv[o + U(2)] = _level(fl + gain * (k2 * g - lo))
 
 
-@njit(cache=CACHE, inline="always", error_model=ERRORS)
+@njit(cache=CACHE, error_model=ERRORS)
 def _one_primary(lv, shr, c0, c1, k, p, dark, fl, gain, lo):
     """Levels of a run whose reflectivity is k in primary p and 0 in the others (at `dark`)."""
     lv[3 * c0:3 * c1] = dark
