@@ -5,7 +5,8 @@ kernels' precision, and the stages the scene needs) and runs those stages: no li
 diffuse or shadow stage; no ground, no shadow fill; no lines, no line kernel; one sample a
 pixel, no supersampling pass.  Kernels that are not run are never compiled (the shading
 and shadow stages are modes of the one raster kernel, kernels.rasterize, which skips what a
-scene does not need at run time).
+scene does not need at run time; the shadow rays are compiled into it only for frames that
+cast them, see geometry.FramePlan.rays).
 """
 from __future__ import annotations
 
@@ -210,7 +211,7 @@ def _rasterize(g: geometry.FramePlan, threads: int, stages: list[str]) -> _Pass:
     shadow = buffers.empty((H, W), np.bool_)
     shade = buffers.empty((H, W), g.ft)
     lo, hi = _kernel(kernels.rasterize, threads)(face, shadow, shade, f, g.mode, g.shading,
-                                                 g.shadow_mode, g.shadows, g.boxes, g.grid, g.K, g.ft,
+                                                 g.shadow_mode, g.shadows, g.rays(), g.K, g.ft,
                                                  _workers(threads))
     stages.append(_STAGE[g.mode])
     if g.shadow_mode != kernels.NO_SHADOWS:
