@@ -91,8 +91,15 @@ NO_LIGHT = {"camera": {"eye": [200, 200, 200]}, "screen": {"width": 160, "height
 FULL = dict(NO_LIGHT, light={"position": [-20, 110, 200]}, axes={"length": 50}, rays={})
 
 
-def test_every_kernel_is_a_numba_dispatcher_the_probe_sees(tmp_path):
-    sig, _ = compiled(tmp_path, FULL)
+@pytest.fixture(scope="module")
+def full_probe(tmp_path_factory) -> dict:
+    """The probe's report of the demo-like FULL scene with default options: one empty-cache
+    render shared by the tests that read it (each costs the whole first compile)."""
+    return probe(tmp_path_factory.mktemp("full"), FULL)
+
+
+def test_every_kernel_is_a_numba_dispatcher_the_probe_sees(full_probe):
+    sig = full_probe["signatures"]
     assert set(rj.kernels.__all__) <= set(sig)
     assert {"draw_lines", "draw_lines_wu", "rasterize", "to_levels", "finish", "ids_of"} <= set(sig)
     assert SETUP_KERNELS <= set(sig)
@@ -130,10 +137,10 @@ def test_a_scene_without_light_runs_no_shading_shadow_or_post_kernel(tmp_path):
         assert stages == ["raster_ids"]
 
 
-def test_the_full_scene_compiles_what_it_uses_once(tmp_path):
+def test_the_full_scene_compiles_what_it_uses_once(full_probe):
     """The positive control: the demo compiles its raster, post and line kernels, one
     signature each, and nothing it does not run (the Frame's arrays are not read)."""
-    sig, stages = compiled(tmp_path, FULL)
+    sig, stages = full_probe["signatures"], full_probe["stages"]
     assert {"rasterize", "to_levels", "draw_lines"} | SETUP_KERNELS <= used(sig)
     assert not used(sig) & {"draw_lines_wu", "resolve", "finish", "ids_of", "fill_flat"}
     assert not used(sig) & COLD_PATHS, sig   # nothing of it is clipped; the light is high
@@ -153,10 +160,10 @@ def test_clipping_and_a_light_level_with_a_cube_compile_their_paths(tmp_path):
     assert "fill_shadow" in stages
 
 
-def test_a_frame_on_one_thread_compiles_only_the_serial_kernels(tmp_path):
+def test_a_frame_on_one_thread_compiles_only_the_serial_kernels(tmp_path, full_probe):
     """An LCD-sized frame runs on one thread: the serial twins, no parallel build (the
     first frame with an empty cache is seconds sooner; no thread pool is started)."""
-    out = probe(tmp_path, FULL)
+    out = full_probe
     assert out["parallel"] == {}, out
     assert set(out["serial"]) == {"rasterize", "to_levels", "draw_lines"}, out
     out = probe(tmp_path / "one", dict(FULL, screen={"width": 640, "height": 480}), threads=1)
