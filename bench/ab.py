@@ -1,9 +1,10 @@
-"""A/B: two versions of rasterjit rendering the same frame alternately in one process.
+"""A/B: two versions of rasterjit rendering the same frame, alternating sample by sample.
 
 On a machine whose speed drifts from minute to minute (this VM's does, by up to 1.8x),
-timing version A, then version B, compares the minutes as much as the versions.  Here both
-are imported side by side (each git revision's ``rasterjit`` package extracted under its
-own name, with its own Numba cache) and their frames alternate, so a drift hits both alike;
+timing version A, then version B, compares the minutes as much as the versions.  Here each
+git revision's ``rasterjit`` package is extracted under its own name, with its own Numba
+cache, and warmed in a process of its own (two copies in one process are not timed alike:
+see WORKER); the two processes render their samples in turn, so a drift hits both alike;
 the result is the ratio of their medians.
 
     python3 -m bench.ab 145c763                # that commit against the working tree
@@ -17,7 +18,6 @@ not know.
 from __future__ import annotations
 
 import argparse
-import importlib
 import os
 import shutil
 import statistics
@@ -74,21 +74,58 @@ def frame_scene(rj: ModuleType, width: int, height: int, cubes: int) -> Any:
     return peers.scene_at(base, width, height, fit)
 
 
-def frames(mods: list[ModuleType], scenes: list[Any], shading: str, rounds: int, per: int,
-           progress: bool) -> list[list[float]]:
+#: A version's frames in a process of its own (Numba's dispatch cache, shared by every
+#: package in a process, types the second copy's records the slow way: two copies of the
+#: same code in one process timed 240 and 780 us a demo frame).  Told "N" on stdin, it
+#: renders N frames and prints their seconds; "" ends it.
+WORKER = r"""
+import sys, time
+dest, name, root, shading, threads, w, h, cubes = sys.argv[1:9]
+sys.path[:0] = [dest, root]
+import numba
+numba.set_num_threads(min(int(threads), numba.config.NUMBA_NUM_THREADS))
+from bench import ab
+rj = __import__(name)
+scene = ab.frame_scene(rj, int(w), int(h), int(cubes))
+for _ in range(5):
+    rj.render(scene, shading=shading)
+print("ready", numba.get_num_threads(), flush=True)
+for line in sys.stdin:
+    if not line.strip():
+        break
+    t = time.perf_counter()
+    for _ in range(int(line)):
+        rj.render(scene, shading=shading)
+    print(time.perf_counter() - t, flush=True)
+"""
+
+
+def _start_worker(dest: Path, name: str, args: argparse.Namespace) -> tuple[subprocess.Popen, int]:
+    """A WORKER process for package `name`, its scene made and warmed; (process, threads)."""
+    w, h = args.size
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(dest / f"cache_{name}"))
+    p = subprocess.Popen([sys.executable, "-c", WORKER, str(dest), name, str(ROOT), args.shading,
+                          str(args.threads), str(w), str(h), str(args.cubes)],
+                         stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True, env=env)
+    line = p.stdout.readline().split()
+    if not line or line[0] != "ready":
+        p.kill()
+        err = p.stderr.read().strip().splitlines()
+        raise AbError(f"{name} could not render the scene: {err[-1] if err else 'no output'}")
+    return p, int(line[1])
+
+
+def frames(workers: list[subprocess.Popen], rounds: int, per: int, progress: bool) -> list[list[float]]:
     """Seconds a frame, `rounds` samples of `per` frames each, A and B alternating (the
-    order swapped every round)."""
-    for m, s in zip(mods, scenes):
-        for _ in range(5):
-            m.render(s, shading=shading)
+    order swapped every round), each in its own warmed process."""
     out: list[list[float]] = [[], []]
     bar = _bar(rounds, progress)
     for r in range(rounds):
         for i in ((0, 1) if r % 2 == 0 else (1, 0)):
-            t = time.perf_counter()
-            for _ in range(per):
-                mods[i].render(scenes[i], shading=shading)
-            out[i].append((time.perf_counter() - t) / per)
+            workers[i].stdin.write(f"{per}\n")
+            workers[i].stdin.flush()
+            out[i].append(float(workers[i].stdout.readline()) / per)
         if bar:
             bar.update()
     if bar:
@@ -187,20 +224,21 @@ def main(argv: list[str] | None = None) -> int:
             times = cold_starts(dest, names, args.rounds, not args.no_progress)
             unit, what = 1.0, "cold start of the demo (s)"
         else:
-            import numba
-            numba.set_num_threads(min(args.threads, numba.config.NUMBA_NUM_THREADS))
-            sys.path.insert(0, str(dest))   # compiled anew: the caches go beside the copies
-            mods = [importlib.import_module(n) for n in names]
-            w, h = args.size
             try:
-                scenes = [frame_scene(m, w, h, args.cubes) for m in mods]
-            except Exception as e:   # a scene error of either version
+                started = [_start_worker(dest, n, args) for n in names]
+            except AbError as e:   # a scene error of either version
                 print(f"error: {e}", file=sys.stderr)
                 return 2
-            times = frames(mods, scenes, args.shading, args.rounds, args.frames, not args.no_progress)
+            workers = [p for p, _ in started]
+            try:
+                times = frames(workers, args.rounds, args.frames, not args.no_progress)
+            finally:
+                for p in workers:
+                    p.communicate("\n", timeout=60)
             unit = 1e3
+            w, h = args.size
             what = (f"{w}x{h} {'demo' if not args.cubes else f'{args.cubes} cubes'}, "
-                    f"{args.shading}, {numba.get_num_threads()} thread(s) (ms a frame)")
+                    f"{args.shading}, {started[0][1]} thread(s) (ms a frame)")
     a, b = (statistics.median(t) * unit for t in times)
     print(f"{what}: A {args.a} {a:.3f}  B {args.b} {b:.3f}  B/A {b / a:.3f} "
           f"(medians of {args.rounds} alternating samples)")
