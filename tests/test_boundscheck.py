@@ -21,7 +21,7 @@ def test_kernel_tests_pass_with_bounds_checks(tmp_path):
     env = dict(os.environ, NUMBA_BOUNDSCHECK="1", NUMBA_CACHE_DIR=str(tmp_path / "numba-cache"))
     files = [str(HERE / f) for f in CHECKED if (HERE / f).exists()]
     r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider", *files],
-                       cwd=HERE.parent, env=env, capture_output=True, text=True, timeout=900)
+                       cwd=HERE.parent, env=env, capture_output=True, text=True, timeout=1800)   # a hang guard: ~5 min alone, 12 under load
     assert r.returncode == 0, r.stdout[-4000:] + r.stderr[-2000:]
     assert " passed" in r.stdout
 
