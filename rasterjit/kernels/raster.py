@@ -214,7 +214,9 @@ def bin_rows(r0, r1, H):
     polygons f whose row range r0[f]:r1[f] (clipped to 0:H) holds it, in increasing f, so a
     row visits only its own polygons and in drawing order (the depth test's tie rule)."""
     n = len(r0)
-    first = np.zeros(H + 1, np.int64)
+    first = np.empty(H + 1, np.int64)
+    for row in range(H + 1):
+        first[row] = 0
     for f in range(n):
         a = min(max(r0[f], 0), H)
         b = min(max(r1[f], 0), H)
@@ -427,8 +429,8 @@ def rasterize(face, shadow, shade, polys, mode, sp, shadow_mode, spoly, rays, K,
     plane, poly_id = polys.plane, polys.poly_id
     H, W = face.shape
     nw = max(1, workers)
-    lo = np.full(nw, np.inf)
-    hi = np.full(nw, -np.inf)
+    lo = np.empty(nw)   # filled by every worker
+    hi = np.empty(nw)
     half = ft(0.5)
     # binning: each row visits only the polygons (and shadow polygons) whose rows hold it
     first, items = bin_rows(r0, r1, H)

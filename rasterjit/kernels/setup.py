@@ -106,7 +106,9 @@ def stable_order(key):
     ``np.argsort(key, kind="stable")`` gives, by a bottom-up merge sort (Numba's own
     compiles for about a second of a cold start)."""
     n = len(key)
-    a = np.arange(n)
+    a = np.empty(n, np.int64)
+    for i in range(n):
+        a[i] = i
     b = np.empty(n, np.int64)
     w = 1
     while w < n:
@@ -244,7 +246,8 @@ def project_plain(pv, counts, va, D, s, W, H, uvb):
         nv += counts[i]
     out_uv = np.empty((nv, 2))
     out_at = np.empty((nv, 3))
-    start = np.zeros(m + 1, np.int64)
+    start = np.empty(m + 1, np.int64)
+    start[0] = 0
     src = np.empty(m, np.int64)
     n_out = 0
     nv = 0
@@ -274,7 +277,8 @@ def project_clipped(pv, counts, groups, va, near, D, s, W, H, zmin, uvb):
     box = (-g, -g, W + g, H + g)
     out_uv = np.empty((m * cap, 2))
     out_at = np.empty((m * cap, 3))
-    start = np.zeros(m + 1, np.int64)
+    start = np.empty(m + 1, np.int64)
+    start[0] = 0
     src = np.empty(m, np.int64)
     P = np.empty((cap, 3))
     A = np.empty((cap, na))
@@ -480,12 +484,17 @@ def faces_in_view(lo, hi, ground, Ps, shading, R, t, eye):
         nrm[m, 0], nrm[m, 1], nrm[m, 2] = 0.0, 0.0, 1.0
         ids[m] = 0
         m += 1
-    counts = np.full(m, 4, np.int64)
-    groups = np.zeros(m, np.int64)
-    va = np.zeros((m, 4, 1))
-    centre = np.zeros(m)
+    counts = np.empty(m, np.int64)
+    groups = np.empty(m, np.int64)
+    va = np.empty((m, 4, 1))
+    centre = np.empty(m)
     pv = np.empty((m, 4, 3))
     for i in range(m):
+        counts[i] = 4
+        groups[i] = 0
+        centre[i] = 0.0
+        for k in range(4):
+            va[i, k, 0] = 0.0
         for k in range(4):
             pv[i, k, 0], pv[i, k, 1], pv[i, k, 2] = viewer(R, t, pw[i, k, 0], pw[i, k, 1], pw[i, k, 2])
             if shading == 1:
@@ -535,7 +544,8 @@ def pack_faces(uv, at, start, src, pw, nrm, ids, K, Ps, centre, limit, R, t, D, 
     vy = np.empty(nv_kept)
     vI = np.empty(nv_kept)
     vIz = np.empty(nv_kept)
-    kstart = np.zeros(kept + 1, np.int64)
+    kstart = np.empty(kept + 1, np.int64)
+    kstart[0] = 0
     kplane = np.empty((kept, 3))
     poly_id = np.empty(kept, np.int64)
     refl = np.empty((kept, 3))
@@ -776,9 +786,14 @@ def _hulls_below(lo, hi, Ps, square):
     n = lo.shape[0]
     zs = Ps[2]
     cap = 4 + 28
-    pts = np.zeros((n, cap, 2))
-    counts = np.zeros(n, np.int64)
-    general = np.zeros(n, np.bool_)
+    pts = np.empty((n, cap, 2))
+    counts = np.empty(n, np.int64)
+    general = np.empty(n, np.bool_)
+    for b in range(n):
+        counts[b] = 0
+        general[b] = False
+        for j in range(cap):
+            pts[b, j, 0], pts[b, j, 1] = 0.0, 0.0
     I, J = _pairs()
     xlo = min(min(square[0, 0], square[1, 0]), min(square[2, 0], square[3, 0]))
     xhi = max(max(square[0, 0], square[1, 0]), max(square[2, 0], square[3, 0]))
@@ -877,7 +892,10 @@ def _pack_hulls(pts, counts):
         if counts[b] >= 3:
             m += 1
             kmax = max(kmax, counts[b])
-    pw = np.zeros((m, kmax, 3))
+    pw = np.empty((m, kmax, 3))
+    for o in range(m):
+        for j in range(kmax):
+            pw[o, j, 0], pw[o, j, 1], pw[o, j, 2] = 0.0, 0.0, 0.0
     out_counts = np.empty(m, np.int64)
     o = 0
     for k in range(3, kmax + 1):
