@@ -59,13 +59,13 @@ class Outlines(NamedTuple):
 
 
 class Shading(NamedTuple):
-    """What the shading modes read (kernels.raster.shade_row); a mode's unread arrays are
-    empty."""
+    """What the shading modes read (kernels.raster.shade_row); the arrays a frame's mode does
+    not read are None, so that Numba prunes the other modes' code from the build."""
 
-    vI: np.ndarray          # (nv,) bilinear: cos(phi)/|r|^2 at each vertex; perspective: / z_v, x pscale
-    pscale: np.ndarray      # (n,) perspective: z_v of the polygon's nearest vertex
-    value: np.ndarray       # (n,) flat: the factor at the face's centre
-    n_dot_r: np.ndarray     # (n,) exact: n . (P_s - corner), the same on the whole plane
+    vI: np.ndarray | None       # (nv,) bilinear: cos(phi)/|r|^2 at each vertex; perspective: / z_v, x pscale
+    pscale: np.ndarray | None   # (n,) perspective: z_v of the polygon's nearest vertex
+    value: np.ndarray | None    # (n,) flat: the factor at the face's centre
+    n_dot_r: np.ndarray | None  # (n,) exact: n . (P_s - corner), the same on the whole plane
     eye: np.ndarray         # (3,) E, normalised
     light: np.ndarray       # (3,) P_s, normalised (0 without a light)
     ray0: np.ndarray        # (3,) the point at viewer depth z under pixel point (u, v) is
@@ -491,11 +491,13 @@ def build(scene: Scene, shading: str = "bilinear", precision=np.float64, shadows
     else:
         outlines = Outlines(*_cast(ft, _NONE, _NONE), *_EMPTY_OUTLINES[2:])
     light = w.Ps if lit else np.zeros(3)
-    shade = Shading(*_cast(ft, vI if shading == "bilinear" else vIz if shading == "perspective" else _NONE,
-                           pscale if shading == "perspective" else _NONE,
-                           value if shading == "flat" else _NONE,
-                           n_dot_r if shading == "exact" else _NONE,
-                           cam.eye, light, ray0, ray_u, ray_v))
+    m = shading if lit else None
+    read = (vI if m == "bilinear" else vIz if m == "perspective" else None,
+            pscale if m == "perspective" else None,
+            value if m == "flat" else None,
+            n_dot_r if m == "exact" else None)
+    shade = Shading(*(None if a is None else _cast(ft, a)[0] for a in read),
+                    *_cast(ft, cam.eye, light, ray0, ray_u, ray_v))
     eps = 1e-9 if ft is np.float64 else 1e-4
     boxes = Boxes(*_cast(ft, w.lo, w.hi, np.array([eps])))
     lines = _segments(scene, view, w) if with_lines else _NO_SEGMENTS

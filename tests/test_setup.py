@@ -151,8 +151,12 @@ def test_the_plan_is_typed_and_in_the_kernels_precision():
         for shadows in ("polygon", "exact"):
             g = geometry.build(s, "bilinear", ft, shadows)
             assert g.ft is ft and g.n_polygons == 4
+            # the shading record holds only what bilinear shading reads; the rest is None
+            assert [n for n, a in g.shading._asdict().items() if a is None] == ["pscale", "value", "n_dot_r"]
             for rec in (g.polygons, g.shading, g.shadows, g.boxes):
                 for name, a in rec._asdict().items():
+                    if a is None:
+                        continue
                     want = np.int64 if name in ("start", "r0", "r1", "poly_id") else ft
                     assert a.dtype == want and a.flags.c_contiguous and a.flags.writeable, (
                         type(rec).__name__, name)

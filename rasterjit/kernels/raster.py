@@ -137,7 +137,8 @@ def row_runs(fr, rs, rf):
 
 
 @njit(cache=CACHE, error_model=ERRORS)
-def shade_row(mode, rs, rf, n_runs, out, yc, vx, vy, start, plane, sp, ft):
+def shade_row(mode, rs, rf, n_runs, out, yc, vx, vy, start, plane, vI, pscale, value, n_dot_r, sp,
+              ft):
     """The diffuse factor ``shade`` = cos(phi)/|r|^2 (seed eq. 3 without K) of every pixel of
     one row, from the polygon that is visible there (the runs of :func:`row_runs`; ``out``
     is left as it was on background and in mode IDS).
@@ -153,8 +154,9 @@ def shade_row(mode, rs, rf, n_runs, out, yc, vx, vy, start, plane, sp, ft):
       ray_v v), cos(phi)/|r|^2 = n.r / |r|^3 with r = P_s - P; n.r is the same on a whole
       plane, so it comes per polygon (n_dot_r[f]): a face edge-on to the light is unlit
       exactly, not by the rounding of each pixel; 0 where the face turns away.
-    The per-polygon set-up is paid once a run."""
-    vI, pscale, value, n_dot_r = sp.vI, sp.pscale, sp.value, sp.n_dot_r
+    The per-polygon set-up is paid once a run.  vI, pscale, value and n_dot_r are sp's
+    arrays, as arguments: the ones a mode does not read are None (geometry.Shading), and
+    Numba prunes the branches that test them before typing, so a build holds one mode."""
     eye, light, ray0, ray_u, ray_v = sp.eye, sp.light, sp.ray0, sp.ray_u, sp.ray_v
     half = ft(0.5)
     one = ft(1.0)
@@ -172,11 +174,11 @@ def shade_row(mode, rs, rf, n_runs, out, yc, vx, vy, start, plane, sp, ft):
         end = rs[k + 1]
         if f < 0 or mode == IDS:
             pass
-        elif mode == FLAT:
+        elif value is not None:                 # FLAT
             v = value[f]
             for c in range(U(col), U(end)):
                 out[c] = v
-        elif mode == EXACT:
+        elif n_dot_r is not None:               # EXACT
             nr = n_dot_r[f]
             if not nr > zero:
                 for c in range(U(col), U(end)):
@@ -192,18 +194,18 @@ def shade_row(mode, rs, rf, n_runs, out, yc, vx, vy, start, plane, sp, ft):
                     d2 = lx * lx + ly * ly + lz * lz
                     g = nr / (math.sqrt(d2) * d2)
                     out[c] = g if g < limit else limit
-        else:
+        elif vI is not None:                    # BILINEAR, PERSPECTIVE
             ok, xl, al, bl, tl, xr, ar, br, tr = row_span(vx, vy, start[f], start[f + 1], yc)
             l0 = vI[al] + tl * (vI[bl] - vI[al])
             d0 = vI[ar] + tr * (vI[br] - vI[ar]) - l0
             inv_w = one / (xr - xl)
             A, B = depth_row(plane, f, yc)
-            ps = pscale[f] if mode == PERSPECTIVE else one
+            ps = pscale[f] if pscale is not None else one
             for c in range(U(col), U(end)):
                 xc = ft(c) + half
                 t = (xc - xl) * inv_w
                 t = min(max(t, zero), one)
-                s = one / ((A * xc + B) * ps) if mode == PERSPECTIVE else one
+                s = one / ((A * xc + B) * ps) if pscale is not None else one
                 out[c] = (l0 + t * d0) * s
 
 
@@ -463,7 +465,8 @@ def rasterize(face, shadow, shade, polys, mode, sp, shadow_mode, spoly, rays, K,
                 sr[col] = False
             if mode != IDS:
                 n_runs = row_runs(fr, rs, rf)
-                shade_row(mode, rs, rf, n_runs, shr, yc, vx, vy, start, plane, sp, ft)
+                shade_row(mode, rs, rf, n_runs, shr, yc, vx, vy, start, plane,
+                          sp.vI, sp.pscale, sp.value, sp.n_dot_r, sp, ft)
                 if shadow_mode == SHADOW_POLYGONS:
                     _shadow_polygons_row(fr, shr, sr, row, yc, poly_id, spoly, sfirst, sitems)
                 elif rays is not None:
