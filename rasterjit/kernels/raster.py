@@ -81,8 +81,8 @@ def col_range(xl, xr, width):
     b = xr - 0.5
     a = min(max(a, -1.0), width + 1.0)
     b = min(max(b, -1.0), width + 1.0)
-    c0 = max(int(math.ceil(a)), 0)
-    c1 = min(int(math.ceil(b)), width)
+    c0 = max(math.ceil(a), 0)           # Numba's math.ceil of a float is an int64
+    c1 = min(math.ceil(b), width)
     return c0, c1
 
 
@@ -378,11 +378,12 @@ def _row_range(rs, rf, n_runs, shr, poly_id, K, a, b):
     return a, b
 
 
-@njit(cache=CACHE, error_model=ERRORS)
+@njit(cache=CACHE, inline="always", error_model=ERRORS)
 def copy_into(dst, d0, src, s0, n):
     """dst[d0:d0 + n] = src[s0:s0 + n] as a loop: a slice-to-slice assignment compiles Numba's
     shape-mismatch error path (string formatting, ~2 s of a cold start), and the loop is as
-    fast (unsigned indices: see above)."""
+    fast (unsigned indices: see above).  Inlined: a build of its own for each of its four
+    element types cost more than typing the three lines at each call."""
     d = U(d0)
     s = U(s0)
     for i in range(U(n)):
