@@ -81,8 +81,8 @@ def col_range(xl, xr, width):
     b = xr - 0.5
     a = min(max(a, -1.0), width + 1.0)
     b = min(max(b, -1.0), width + 1.0)
-    c0 = max(int(math.ceil(a)), 0)
-    c1 = min(int(math.ceil(b)), width)
+    c0 = max(math.ceil(a), 0)           # Numba's math.ceil of a float is an int64
+    c1 = min(math.ceil(b), width)
     return c0, c1
 
 
@@ -137,7 +137,8 @@ def row_runs(fr, rs, rf):
 
 
 @njit(cache=CACHE, error_model=ERRORS)
-def shade_row(mode, rs, rf, n_runs, out, yc, vx, vy, start, plane, sp, ft):
+def shade_row(mode, rs, rf, n_runs, out, yc, vx, vy, start, plane, vI, pscale, value, n_dot_r, sp,
+              ft):
     """The diffuse factor ``shade`` = cos(phi)/|r|^2 (seed eq. 3 without K) of every pixel of
     one row, from the polygon that is visible there (the runs of :func:`row_runs`; ``out``
     is left as it was on background and in mode IDS).
@@ -153,8 +154,9 @@ def shade_row(mode, rs, rf, n_runs, out, yc, vx, vy, start, plane, sp, ft):
       ray_v v), cos(phi)/|r|^2 = n.r / |r|^3 with r = P_s - P; n.r is the same on a whole
       plane, so it comes per polygon (n_dot_r[f]): a face edge-on to the light is unlit
       exactly, not by the rounding of each pixel; 0 where the face turns away.
-    The per-polygon set-up is paid once a run."""
-    vI, pscale, value, n_dot_r = sp.vI, sp.pscale, sp.value, sp.n_dot_r
+    The per-polygon set-up is paid once a run.  vI, pscale, value and n_dot_r are sp's
+    arrays, as arguments: the ones a mode does not read are None (geometry.Shading), and
+    Numba prunes the branches that test them before typing, so a build holds one mode."""
     eye, light, ray0, ray_u, ray_v = sp.eye, sp.light, sp.ray0, sp.ray_u, sp.ray_v
     half = ft(0.5)
     one = ft(1.0)
@@ -172,11 +174,11 @@ def shade_row(mode, rs, rf, n_runs, out, yc, vx, vy, start, plane, sp, ft):
         end = rs[k + 1]
         if f < 0 or mode == IDS:
             pass
-        elif mode == FLAT:
+        elif value is not None:                 # FLAT
             v = value[f]
             for c in range(U(col), U(end)):
                 out[c] = v
-        elif mode == EXACT:
+        elif n_dot_r is not None:               # EXACT
             nr = n_dot_r[f]
             if not nr > zero:
                 for c in range(U(col), U(end)):
@@ -192,18 +194,18 @@ def shade_row(mode, rs, rf, n_runs, out, yc, vx, vy, start, plane, sp, ft):
                     d2 = lx * lx + ly * ly + lz * lz
                     g = nr / (math.sqrt(d2) * d2)
                     out[c] = g if g < limit else limit
-        else:
+        elif vI is not None:                    # BILINEAR, PERSPECTIVE
             ok, xl, al, bl, tl, xr, ar, br, tr = row_span(vx, vy, start[f], start[f + 1], yc)
             l0 = vI[al] + tl * (vI[bl] - vI[al])
             d0 = vI[ar] + tr * (vI[br] - vI[ar]) - l0
             inv_w = one / (xr - xl)
             A, B = depth_row(plane, f, yc)
-            ps = pscale[f] if mode == PERSPECTIVE else one
+            ps = pscale[f] if pscale is not None else one
             for c in range(U(col), U(end)):
                 xc = ft(c) + half
                 t = (xc - xl) * inv_w
                 t = min(max(t, zero), one)
-                s = one / ((A * xc + B) * ps) if mode == PERSPECTIVE else one
+                s = one / ((A * xc + B) * ps) if pscale is not None else one
                 out[c] = (l0 + t * d0) * s
 
 
@@ -214,7 +216,9 @@ def bin_rows(r0, r1, H):
     polygons f whose row range r0[f]:r1[f] (clipped to 0:H) holds it, in increasing f, so a
     row visits only its own polygons and in drawing order (the depth test's tie rule)."""
     n = len(r0)
-    first = np.zeros(H + 1, np.int64)
+    first = np.empty(H + 1, np.int64)
+    for row in range(H + 1):
+        first[row] = 0
     for f in range(n):
         a = min(max(r0[f], 0), H)
         b = min(max(r1[f], 0), H)
@@ -374,11 +378,12 @@ def _row_range(rs, rf, n_runs, shr, poly_id, K, a, b):
     return a, b
 
 
-@njit(cache=CACHE, error_model=ERRORS)
+@njit(cache=CACHE, inline="always", error_model=ERRORS)
 def copy_into(dst, d0, src, s0, n):
     """dst[d0:d0 + n] = src[s0:s0 + n] as a loop: a slice-to-slice assignment compiles Numba's
     shape-mismatch error path (string formatting, ~2 s of a cold start), and the loop is as
-    fast (unsigned indices: see above)."""
+    fast (unsigned indices: see above).  Inlined: a build of its own for each of its four
+    element types cost more than typing the three lines at each call."""
     d = U(d0)
     s = U(s0)
     for i in range(U(n)):
@@ -427,8 +432,8 @@ def rasterize(face, shadow, shade, polys, mode, sp, shadow_mode, spoly, rays, K,
     plane, poly_id = polys.plane, polys.poly_id
     H, W = face.shape
     nw = max(1, workers)
-    lo = np.full(nw, np.inf)
-    hi = np.full(nw, -np.inf)
+    lo = np.empty(nw)   # filled by every worker
+    hi = np.empty(nw)
     half = ft(0.5)
     # binning: each row visits only the polygons (and shadow polygons) whose rows hold it
     first, items = bin_rows(r0, r1, H)
@@ -461,7 +466,8 @@ def rasterize(face, shadow, shade, polys, mode, sp, shadow_mode, spoly, rays, K,
                 sr[col] = False
             if mode != IDS:
                 n_runs = row_runs(fr, rs, rf)
-                shade_row(mode, rs, rf, n_runs, shr, yc, vx, vy, start, plane, sp, ft)
+                shade_row(mode, rs, rf, n_runs, shr, yc, vx, vy, start, plane,
+                          sp.vI, sp.pscale, sp.value, sp.n_dot_r, sp, ft)
                 if shadow_mode == SHADOW_POLYGONS:
                     _shadow_polygons_row(fr, shr, sr, row, yc, poly_id, spoly, sfirst, sitems)
                 elif rays is not None:
