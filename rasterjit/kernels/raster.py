@@ -293,29 +293,50 @@ def _shadow_rays_row(fr, izr, shr, sr, yc, poly_id, K, sp, rays, ft):
     t_max = one - t_min
     # machine epsilon of ft (float32's 1 + 1e-10 rounds to 1)
     ulp = 1.1920928955078125e-07 if one + ft(1e-10) == one else 2.220446049250313e-16
-    march = marches(dims)   # a scene of few boxes tests them all
-    for col in range(len(fr)):
-        f = fr[col]
-        if f < 0:
-            continue
-        pid = poly_id[f]
-        g = shr[col]
-        if not (K[pid, 0] * g > zero or K[pid, 1] * g > zero or K[pid, 2] * g > zero):
-            continue
-        xc = ft(col) + half
-        z = one / izr[col]
-        px = eye[0] + z * (ray0[0] + ray_u[0] * xc + ray_v[0] * yc)
-        py = eye[1] + z * (ray0[1] + ray_u[1] * xc + ray_v[1] * yc)
-        pz = eye[2] + z * (ray0[2] + ray_u[2] * xc + ray_v[2] * yc)
-        dx, dy, dz = light[0] - px, light[1] - py, light[2] - pz
-        if march:
-            hit = blocked_in(px, py, pz, dx, dy, dz, pid - 1, pid == 0, lo, hi, t_min, t_max,
-                             geo, dims, cells, items, gcells, gitems, ulp)
-        else:
-            hit = test_all(px, py, pz, dx, dy, dz, pid - 1, lo, hi, t_min, t_max)
-        if hit:
-            sr[col] = True
-            shr[col] = zero
+    nb = lo.shape[0]
+    # two copies of the loop, not one with a branch a ray: the march inlined into the loop
+    # of few boxes slowed its every ray (register pressure)
+    if marches(dims):
+        for col in range(len(fr)):
+            f = fr[col]
+            if f < 0:
+                continue
+            pid = poly_id[f]
+            if nb == 0 or (nb == 1 and pid > 0):
+                continue              # no box but the pixel's own cube: nothing to test
+            g = shr[col]
+            if not (K[pid, 0] * g > zero or K[pid, 1] * g > zero or K[pid, 2] * g > zero):
+                continue
+            xc = ft(col) + half
+            z = one / izr[col]
+            px = eye[0] + z * (ray0[0] + ray_u[0] * xc + ray_v[0] * yc)
+            py = eye[1] + z * (ray0[1] + ray_u[1] * xc + ray_v[1] * yc)
+            pz = eye[2] + z * (ray0[2] + ray_u[2] * xc + ray_v[2] * yc)
+            dx, dy, dz = light[0] - px, light[1] - py, light[2] - pz
+            if blocked_in(px, py, pz, dx, dy, dz, pid - 1, pid == 0, lo, hi, t_min, t_max,
+                          geo, dims, cells, items, gcells, gitems, ulp):
+                sr[col] = True
+                shr[col] = zero
+    else:
+        for col in range(len(fr)):
+            f = fr[col]
+            if f < 0:
+                continue
+            pid = poly_id[f]
+            if nb == 0 or (nb == 1 and pid > 0):
+                continue              # no box but the pixel's own cube: nothing to test
+            g = shr[col]
+            if not (K[pid, 0] * g > zero or K[pid, 1] * g > zero or K[pid, 2] * g > zero):
+                continue
+            xc = ft(col) + half
+            z = one / izr[col]
+            px = eye[0] + z * (ray0[0] + ray_u[0] * xc + ray_v[0] * yc)
+            py = eye[1] + z * (ray0[1] + ray_u[1] * xc + ray_v[1] * yc)
+            pz = eye[2] + z * (ray0[2] + ray_u[2] * xc + ray_v[2] * yc)
+            dx, dy, dz = light[0] - px, light[1] - py, light[2] - pz
+            if test_all(px, py, pz, dx, dy, dz, pid - 1, lo, hi, t_min, t_max):
+                sr[col] = True
+                shr[col] = zero
 
 
 @njit(cache=CACHE, error_model=ERRORS)

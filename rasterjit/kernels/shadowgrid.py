@@ -65,7 +65,21 @@ MAP_OFF, MAP_ON = 0, 1
 
 @njit(cache=CACHE, inline="always", error_model=ERRORS)
 def segment_hits_box(px, py, pz, dx, dy, dz, lo, hi, k, t_min, t_max):
-    """Slab test: does P + t d, t_min < t < t_max, pass through box k?"""
+    """Slab test: does P + t d, t_min < t < t_max (0 <= t_min, t_max <= 1), pass through
+    box k?
+
+    First, without a division, the segment's bounding box against box k: on an axis where
+    ``lo - P >= max(d, 0)`` (P and P + d both on the low side of the slab) or
+    ``hi - P <= min(d, 0)`` (both on the high side), the slab test below gives up on that
+    axis: for d > 0, ``lo - P >= d`` makes both t >= 1 >= t_max (rounding is monotone),
+    ``hi - P <= 0`` both t <= 0 <= t_min; for d < 0 the same mirrored; for d = 0 it is the
+    test's own check.  So the answer is the slab test's, bit for bit, and most rays that
+    miss a box cost no division."""
+    for a in range(3):
+        p = px if a == 0 else (py if a == 1 else pz)
+        d = dx if a == 0 else (dy if a == 1 else dz)
+        if lo[k, a] - p >= max(d, 0.0) or hi[k, a] - p <= min(d, 0.0):
+            return False
     t0 = t_min
     t1 = t_max
     for a in range(3):
