@@ -264,3 +264,46 @@ def test_random_scenes_give_brute_forces_frame(monkeypatch, s, precision):
 def test_the_frame_tests_use_the_grid():
     """Scenes of up to BRUTE_MAX cubes test every cube; the scenes above have more."""
     assert sum(len(s.cubes) > sg.BRUTE_MAX for s in SCENES.values()) >= 6
+
+
+def _slab_reference(p, d, lo, hi, t_min, t_max, ft):
+    """The slab test without the division-free rejection (numpy scalars of type ft)."""
+    t0, t1 = ft(t_min), ft(t_max)
+    for a in range(3):
+        if d[a] == 0:
+            if p[a] <= lo[a] or p[a] >= hi[a]:
+                return False
+            continue
+        ta, tb = (lo[a] - p[a]) / d[a], (hi[a] - p[a]) / d[a]
+        ta, tb = min(ta, tb), max(ta, tb)
+        t0, t1 = max(t0, ta), min(t1, tb)
+        if t0 >= t1:
+            return False
+    return True
+
+
+@pytest.mark.parametrize("ft", [np.float64, np.float32])
+def test_segment_hits_box_rejection_agrees_with_the_slab_test(ft):
+    """The bounding-box rejection before the slab test changes no answer, also for segments
+    that end on a slab's plane, lie in one, or run parallel to an axis."""
+    rng = np.random.default_rng(5)
+    lo = np.array([[0.0, 0.0, 0.0]], ft)
+    hi = np.array([[0.5, 0.25, 1.0]], ft)
+    grid_vals = np.array([-0.5, 0.0, 0.125, 0.25, 0.5, 1.0, 1.5], ft)
+    t_min = ft(1e-9 if ft is np.float64 else 1e-4)
+    t_max = ft(1) - t_min
+    hits = 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for i in range(4000):
+            if i % 2:
+                p = rng.choice(grid_vals, 3)
+                q = rng.choice(grid_vals, 3)
+            else:
+                p = rng.uniform(-0.5, 1.5, 3).astype(ft)
+                q = rng.uniform(-0.5, 1.5, 3).astype(ft)
+            d = (q - p).astype(ft)
+            want = _slab_reference(p, d, lo[0], hi[0], t_min, t_max, ft)
+            got = sg.segment_hits_box(p[0], p[1], p[2], d[0], d[1], d[2], lo, hi, 0, t_min, t_max)
+            assert got == want, (p, q)
+            hits += want
+    assert 200 < hits < 3800
