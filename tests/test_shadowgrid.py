@@ -307,3 +307,26 @@ def test_segment_hits_box_rejection_agrees_with_the_slab_test(ft):
             assert got == want, (p, q)
             hits += want
     assert 200 < hits < 3800
+
+
+@pytest.mark.parametrize("n", [1, 3, sg.BRUTE_MAX])
+def test_under_no_shadow_only_for_lit_ground_points(n):
+    """The map's outer test, which scenes of few boxes use before testing every box: a
+    ground point it calls lit is lit by testing every box, and it does call many lit."""
+    rng = np.random.default_rng(n)
+    lo, hi = _random_boxes(rng, n)
+    L = np.array([0.2, -0.1, 0.8])
+    geo, dims = sg.build(lo, hi, L, True, np.array([-1.0, -1.0, 1.0, 1.0]), True)[:2]
+    assert not sg.marches(dims)
+    decided = 0
+    for _ in range(2000):
+        x, y = rng.uniform(-1, 1, size=2)
+        z = rng.choice([0.0, 1e-7, -1e-7])
+        d = L - np.array([x, y, z])
+        if sg.under_no_shadow(x, y, z, d[0], d[1], d[2], geo, dims, F64_ULP):
+            decided += 1
+            assert not sg.test_all(x, y, z, d[0], d[1], d[2], -1, lo, hi, 1e-9, 1 - 1e-9)
+    assert decided > 200
+    # the empty grid decides nothing
+    e_geo, e_dims = sg.empty()[:2]
+    assert not sg.under_no_shadow(0.9, 0.9, 0.0, L[0] - 0.9, L[1] - 0.9, L[2], e_geo, e_dims, F64_ULP)

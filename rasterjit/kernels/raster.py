@@ -39,7 +39,7 @@ from numba import uint64 as U
 from ..constants import (BILINEAR, EXACT, FLAT, I_LIMIT, IDS, NO_SHADOWS, PERSPECTIVE,  # noqa: F401
                          SHADOW_POLYGONS, SHADOW_RAYS)
 from ._config import CACHE, ERRORS, parallel_kernel
-from .shadowgrid import blocked_in, marches, test_all
+from .shadowgrid import blocked_in, marches, test_all, under_no_shadow
 
 
 @njit(cache=CACHE, inline="always", error_model=ERRORS)
@@ -334,6 +334,8 @@ def _shadow_rays_row(fr, izr, shr, sr, yc, poly_id, K, sp, rays, ft):
             py = eye[1] + z * (ray0[1] + ray_u[1] * xc + ray_v[1] * yc)
             pz = eye[2] + z * (ray0[2] + ray_u[2] * xc + ray_v[2] * yc)
             dx, dy, dz = light[0] - px, light[1] - py, light[2] - pz
+            if pid == 0 and under_no_shadow(px, py, pz, dx, dy, dz, geo, dims, ulp):
+                continue              # a ground point under no box's shadow is lit
             if test_all(px, py, pz, dx, dy, dz, pid - 1, lo, hi, t_min, t_max):
                 sr[col] = True
                 shr[col] = zero

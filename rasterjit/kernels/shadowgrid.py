@@ -23,7 +23,9 @@ bit for bit because the boxes that are skipped provably cannot pass that test:
   casts no ray.  The projection is taken from the exact line of the ray (P to P + d), so
   a point a little off the ground, or a light rounded to float32, moves it by less than
   ``pad``.  A box reaching the light's height (its shadow unbounded) turns the map off.
-  A ground pixel whose map cell lists a few boxes tests those; more, it marches.
+  A ground pixel whose map cell lists a few boxes tests those; more, it marches.  In a
+  scene of up to BRUTE_MAX boxes the map's outer test (:func:`under_no_shadow`) still
+  spares the ground pixels outside every shadow rectangle their test of every box.
 
 Scenes of up to BRUTE_MAX boxes test every box (fewer slab tests than a march's steps).
 The grid is a tuple of arrays (see :func:`build`), so kernels take it as one argument.
@@ -277,6 +279,25 @@ def ray_delta(px, py, pz, geo, ulp):
     test's reach (module docstring) with |box|, |light| <= 1 (normalised units)."""
     m = max(abs(px), abs(py), abs(pz))
     return 32.0 * ulp * (m + 2.0) <= geo[_PAD]
+
+
+@njit(cache=CACHE, inline="always", error_model=ERRORS)
+def under_no_shadow(px, py, pz, dx, dy, dz, geo, dims, ulp):
+    """Whether the ground map proves the ray from a ground pixel's point P lit without a
+    test: the map on, ray_delta true, P within pad / 4 of the ground, the light above it,
+    and the ray's line meeting z = 0 outside every box's (grown) shadow rectangle (the
+    same decision :func:`blocked_in` makes first; module docstring), for any number of
+    boxes."""
+    if dims[_MAP] != MAP_ON or not ray_delta(px, py, pz, geo, ulp):
+        return False
+    zpz = np.float64(pz)
+    ez = np.float64(dz)
+    if not (abs(zpz) <= 0.25 * geo[_PAD] and ez > 0.0):
+        return False
+    s = -zpz / ez
+    gx = np.float64(px) + s * np.float64(dx)
+    gy = np.float64(py) + s * np.float64(dy)
+    return gx < geo[_MA] or gx > geo[_MB] or gy < geo[_MA + 1] or gy > geo[_MB + 1]
 
 
 @njit(cache=CACHE, inline="always", error_model=ERRORS)
