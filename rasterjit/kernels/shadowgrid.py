@@ -23,7 +23,9 @@ bit for bit because the boxes that are skipped provably cannot pass that test:
   casts no ray.  The projection is taken from the exact line of the ray (P to P + d), so
   a point a little off the ground, or a light rounded to float32, moves it by less than
   ``pad``.  A box reaching the light's height (its shadow unbounded) turns the map off.
-  A ground pixel whose map cell lists a few boxes tests those; more, it marches.
+  A ground pixel whose map cell lists a few boxes tests those; more, it marches.  In a
+  scene of up to BRUTE_MAX boxes the map's outer test (:func:`under_no_shadow`) still
+  spares the ground pixels outside every shadow rectangle their test of every box.
 
 Scenes of up to BRUTE_MAX boxes test every box (fewer slab tests than a march's steps).
 The grid is a tuple of arrays (see :func:`build`), so kernels take it as one argument.
@@ -65,7 +67,21 @@ MAP_OFF, MAP_ON = 0, 1
 
 @njit(cache=CACHE, inline="always", error_model=ERRORS)
 def segment_hits_box(px, py, pz, dx, dy, dz, lo, hi, k, t_min, t_max):
-    """Slab test: does P + t d, t_min < t < t_max, pass through box k?"""
+    """Slab test: does P + t d, t_min < t < t_max (0 <= t_min, t_max <= 1), pass through
+    box k?
+
+    First, without a division, the segment's bounding box against box k: on an axis where
+    ``lo - P >= max(d, 0)`` (P and P + d both on the low side of the slab) or
+    ``hi - P <= min(d, 0)`` (both on the high side), the slab test below gives up on that
+    axis: for d > 0, ``lo - P >= d`` makes both t >= 1 >= t_max (rounding is monotone),
+    ``hi - P <= 0`` both t <= 0 <= t_min; for d < 0 the same mirrored; for d = 0 it is the
+    test's own check.  So the answer is the slab test's, bit for bit, and most rays that
+    miss a box cost no division."""
+    for a in range(3):
+        p = px if a == 0 else (py if a == 1 else pz)
+        d = dx if a == 0 else (dy if a == 1 else dz)
+        if lo[k, a] - p >= max(d, 0.0) or hi[k, a] - p <= min(d, 0.0):
+            return False
     t0 = t_min
     t1 = t_max
     for a in range(3):
@@ -263,6 +279,25 @@ def ray_delta(px, py, pz, geo, ulp):
     test's reach (module docstring) with |box|, |light| <= 1 (normalised units)."""
     m = max(abs(px), abs(py), abs(pz))
     return 32.0 * ulp * (m + 2.0) <= geo[_PAD]
+
+
+@njit(cache=CACHE, inline="always", error_model=ERRORS)
+def under_no_shadow(px, py, pz, dx, dy, dz, geo, dims, ulp):
+    """Whether the ground map proves the ray from a ground pixel's point P lit without a
+    test: the map on, ray_delta true, P within pad / 4 of the ground, the light above it,
+    and the ray's line meeting z = 0 outside every box's (grown) shadow rectangle (the
+    same decision :func:`blocked_in` makes first; module docstring), for any number of
+    boxes."""
+    if dims[_MAP] != MAP_ON or not ray_delta(px, py, pz, geo, ulp):
+        return False
+    zpz = np.float64(pz)
+    ez = np.float64(dz)
+    if not (abs(zpz) <= 0.25 * geo[_PAD] and ez > 0.0):
+        return False
+    s = -zpz / ez
+    gx = np.float64(px) + s * np.float64(dx)
+    gy = np.float64(py) + s * np.float64(dy)
+    return gx < geo[_MA] or gx > geo[_MB] or gy < geo[_MA + 1] or gy > geo[_MB + 1]
 
 
 @njit(cache=CACHE, inline="always", error_model=ERRORS)
