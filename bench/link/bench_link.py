@@ -237,14 +237,17 @@ def _noisy_markdown(result: dict) -> list[str]:
                      f"{100 * r['bound']:.1f} % | {100 * r['goodput_over_clean']:.1f} % | "
                      f"{100 * r['bound_over_clean']:.1f} % | {100 * r['over_bound']:.1f} %{goal} | "
                      f"{r['packet_size_end']} | {r['retransmits']} | {r['timeouts']} |")
-    lines += ["", f"One run a rate, {result['frames']} frames timed after one untimed loop, emulator seed 1. "
-              "The machine was shared with other jobs during the run (2 cores), so the fps are noisier "
-              "than the byte counts. Smaller packets code the same frame in more data bytes (the qoi565 "
-              "state starts afresh in every packet), so goodput / clean is above fps / clean at high p. "
-              "Where the goal is missed the time goes to waits for answers: the device holds 8 packets "
-              "(8 x 52 bytes, 4.5 ms of line at 1 %), so when answers come late (the emulator and the host "
-              "share the machine's cores with other jobs; median round trip 3.8 ms, 90th percentile 9 ms "
-              "measured at 1 % on a loaded machine) the window, not the line, limits.", ""]
+    missed = any(r["p"] <= 0.01 and r["over_bound"] < 0.9 for r in n.values())
+    lines += ["", f"One run a rate, {result['frames']} frames timed after one untimed loop, emulator seed 1 "
+              f"(other processes' CPU share before the timed runs: {_shares(result)}); the fps move "
+              "with the machine's load more than the byte counts do. Smaller packets code the same "
+              "frame in more data bytes (the qoi565 state starts afresh in every packet), so goodput / "
+              "clean is above fps / clean at high p. "
+              + ("Where the goal is missed" if missed else "What limits the noisiest rows:")
+              + " waits for answers: the device holds 8 packets (8 x 52 bytes, 4.5 ms of line at 1 %), "
+              "so when answers come late (on a loaded machine the emulator and the host share the "
+              "cores with other jobs: median round trip 3.8 ms, 90th percentile 9 ms measured at 1 %) "
+              "the window, not the line, limits.", ""]
     return lines
 
 
