@@ -6,7 +6,9 @@ no checked build ever lands in the cache that production runs load."""
 import types
 
 from numba import njit
-from numba.core import config
+from numba import types as nbtypes
+from numba.core import cgutils, config
+from numba.extending import intrinsic
 
 BOUNDSCHECK = bool(config.BOUNDSCHECK)
 PARALLEL = not BOUNDSCHECK
@@ -49,3 +51,31 @@ def parallel_kernel(**flags):
 def first_row(r0: int, t: int, workers: int) -> int:
     """The first row at or after r0 >= 0 of worker t of `workers` (see WORKERS)."""
     return r0 + (t - r0) % workers
+
+
+def _borrowed(context, builder, typ, value):
+    """`value` of Numba type `typ` with every array in it (itself, or a tuple's items) made a
+    view holding no reference (null meminfo and parent)."""
+    if isinstance(typ, nbtypes.Array):
+        view = context.make_array(typ)(context, builder, value=value)
+        view.meminfo = cgutils.get_null_value(view.meminfo.type)
+        view.parent = cgutils.get_null_value(view.parent.type)
+        return view._getvalue()
+    if isinstance(typ, nbtypes.BaseTuple):
+        for i, item in enumerate(typ):
+            value = builder.insert_value(
+                value, _borrowed(context, builder, item, builder.extract_value(value, i)), i)
+    return value
+
+
+@intrinsic
+def borrow(typingctx, value):
+    """`value` (an array, None, or a tuple or named tuple of them) with every array a view that
+    holds no reference to its memory (a null meminfo), so passing it to a helper costs no
+    reference count.  Numba counts references with an atomic add and subtract for every
+    array a compiled call takes; for a kernel's per-row helpers that was as much time as the
+    pixels.  Only for arrays that outlive the view: a kernel's arguments (the caller owns
+    them), or views of buffers that stay in use after the view's last use."""
+    def codegen(context, builder, sig, args):
+        return _borrowed(context, builder, value, args[0])
+    return value(value), codegen

@@ -31,6 +31,7 @@ Precision: the shading kernels take ``ft`` (``np.float32`` or ``np.float64``), t
 their arithmetic is done in; the float arrays they get are of that type.
 """
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit, prange
@@ -38,7 +39,7 @@ from numba import uint64 as U
 
 from ..constants import (BILINEAR, EXACT, FLAT, I_LIMIT, IDS, NO_SHADOWS, PERSPECTIVE,  # noqa: F401
                          SHADOW_POLYGONS, SHADOW_RAYS)
-from ._config import CACHE, ERRORS, parallel_kernel
+from ._config import CACHE, ERRORS, borrow, parallel_kernel
 from .shadowgrid import blocked_in, marches, test_all, under_no_shadow
 
 
@@ -429,6 +430,56 @@ def _store_surface(out, shr, rs, rf, n_runs):
         k = e
 
 
+class RowBuffers(NamedTuple):
+    """Each worker's row buffers (row t of each is worker t's): depth, shade, visible
+    polygon, shadow mask, and the row's runs (starts, polygons; row_runs)."""
+
+    izr: np.ndarray
+    shr: np.ndarray
+    fr: np.ndarray
+    sr: np.ndarray
+    rs: np.ndarray
+    rf: np.ndarray
+
+
+@njit(cache=CACHE, error_model=ERRORS)
+def _worker_rows(t, nw, face, shadow, shade, polys, mode, sp, shadow_mode, spoly, rays, K, ft,
+                 first, items, sfirst, sitems, bufs):
+    """Rows t, t + nw, ... of :func:`rasterize`; returns their (I_min, I_max).  Every array
+    it is handed is borrowed (kernels._config.borrow: the caller holds them), so the
+    per-row helpers pay no reference counts."""
+    face, shadow, shade, K = borrow(face), borrow(shadow), borrow(shade), borrow(K)
+    polys, sp, spoly, rays_ = borrow(polys), borrow(sp), borrow(spoly), borrow(rays)
+    first, items, sfirst, sitems = borrow(first), borrow(items), borrow(sfirst), borrow(sitems)
+    bufs = borrow(bufs)
+    vx, vy, start, r0, r1 = polys.vx, polys.vy, polys.start, polys.r0, polys.r1
+    plane, poly_id = polys.plane, polys.poly_id
+    H, W = face.shape
+    half = ft(0.5)
+    izr, shr, fr, sr, rs, rf = (bufs.izr[t], bufs.shr[t], bufs.fr[t], bufs.sr[t], bufs.rs[t],
+                                bufs.rf[t])
+    a = np.inf
+    b = -np.inf
+    for row in range(t, H, nw):
+        yc = ft(row) + half
+        _nearest_polygons(fr, izr, row, yc, vx, vy, start, r0, r1, plane, first, items, ft)
+        for col in range(W):
+            sr[col] = False
+        if mode != IDS:
+            n_runs = row_runs(fr, rs, rf)
+            shade_row(mode, rs, rf, n_runs, shr, yc, vx, vy, start, plane,
+                      sp.vI, sp.pscale, sp.value, sp.n_dot_r, sp, ft)
+            if shadow_mode == SHADOW_POLYGONS:
+                _shadow_polygons_row(fr, shr, sr, row, yc, poly_id, spoly, sfirst, sitems)
+            elif rays is not None:
+                _shadow_rays_row(fr, izr, shr, sr, yc, poly_id, K, sp, rays_, ft)
+            a, b = _row_range(rs, rf, n_runs, shr, poly_id, K, a, b)
+            _store_surface(shade[row], shr, rs, rf, n_runs)
+        copy_into(face[row], 0, fr, 0, W)
+        copy_into(shadow[row], 0, sr, 0, W)
+    return a, b
+
+
 @parallel_kernel(error_model=ERRORS)
 def rasterize(face, shadow, shade, polys, mode, sp, shadow_mode, spoly, rays, K, ft, workers):
     """Visibility, diffuse shading, shadows and the frame's intensity range in one pass over
@@ -451,15 +502,12 @@ def rasterize(face, shadow, shade, polys, mode, sp, shadow_mode, spoly, rays, K,
     (``K`` the reflectivity by id; products in precision ft); (inf, -inf) in mode IDS or
     when no surface covers a pixel centre.  Worker t of ``workers`` (one a thread) does rows
     t, t + workers, ..., so threads share the sky and the ground alike."""
-    vx, vy, start, r0, r1 = polys.vx, polys.vy, polys.start, polys.r0, polys.r1
-    plane, poly_id = polys.plane, polys.poly_id
     H, W = face.shape
     nw = max(1, workers)
     lo = np.empty(nw)   # filled by every worker
     hi = np.empty(nw)
-    half = ft(0.5)
     # binning: each row visits only the polygons (and shadow polygons) whose rows hold it
-    first, items = bin_rows(r0, r1, H)
+    first, items = bin_rows(polys.r0, polys.r1, H)
     if shadow_mode == SHADOW_POLYGONS:
         sfirst, sitems = bin_rows(spoly.r0, spoly.r1, H)
     else:
@@ -467,40 +515,12 @@ def rasterize(face, shadow, shade, polys, mode, sp, shadow_mode, spoly, rays, K,
     # each worker's row buffers (a few rows' worth: they stay in cache and never reach
     # malloc's mmap threshold, whose fresh pages cost a fault each), allocated once a call;
     # face and shadow rows are copied out whole
-    izr_t = np.empty((nw, W), ft)
-    shr_t = np.empty((nw, W), ft)
-    fr_t = np.empty((nw, W), face.dtype)
-    sr_t = np.empty((nw, W), np.bool_)
-    rs_t = np.empty((nw, W + 1), np.int64)
-    rf_t = np.empty((nw, W), face.dtype)
+    bufs = RowBuffers(np.empty((nw, W), ft), np.empty((nw, W), ft), np.empty((nw, W), face.dtype),
+                      np.empty((nw, W), np.bool_), np.empty((nw, W + 1), np.int64),
+                      np.empty((nw, W), face.dtype))
     for t in prange(nw):
-        izr = izr_t[t]
-        shr = shr_t[t]
-        fr = fr_t[t]
-        sr = sr_t[t]
-        rs = rs_t[t]
-        rf = rf_t[t]
-        a = np.inf
-        b = -np.inf
-        for row in range(t, H, nw):
-            yc = ft(row) + half
-            _nearest_polygons(fr, izr, row, yc, vx, vy, start, r0, r1, plane, first, items, ft)
-            for col in range(W):
-                sr[col] = False
-            if mode != IDS:
-                n_runs = row_runs(fr, rs, rf)
-                shade_row(mode, rs, rf, n_runs, shr, yc, vx, vy, start, plane,
-                          sp.vI, sp.pscale, sp.value, sp.n_dot_r, sp, ft)
-                if shadow_mode == SHADOW_POLYGONS:
-                    _shadow_polygons_row(fr, shr, sr, row, yc, poly_id, spoly, sfirst, sitems)
-                elif rays is not None:
-                    _shadow_rays_row(fr, izr, shr, sr, yc, poly_id, K, sp, rays, ft)
-                a, b = _row_range(rs, rf, n_runs, shr, poly_id, K, a, b)
-                _store_surface(shade[row], shr, rs, rf, n_runs)
-            copy_into(face[row], 0, fr, 0, W)
-            copy_into(shadow[row], 0, sr, 0, W)
-        lo[t] = a
-        hi[t] = b
+        lo[t], hi[t] = _worker_rows(t, nw, face, shadow, shade, polys, mode, sp, shadow_mode,
+                                    spoly, rays, K, ft, first, items, sfirst, sitems, bufs)
     a = np.inf
     b = -np.inf
     for t in range(nw):   # a loop: np.min would compile its own kernel (~0.4 s cold)
