@@ -8,7 +8,7 @@ import numpy as np
 from numba import njit, prange
 from numba import uint64 as U
 
-from ._config import CACHE, ERRORS, WORKERS, parallel_kernel
+from ._config import CACHE, ERRORS, WORKERS, borrow, parallel_kernel
 from .raster import copy_into, depth_row, row_runs
 
 
@@ -32,12 +32,22 @@ def to_levels(face, shade, poly_id, K, i_min, i_max, floor, rgb, ft, workers):
     rf_t = np.empty((nw, W), face.dtype)
     lv_t = np.empty((nw, 3 * W), np.uint8)   # a row's levels, in cache until copied out
     for t in prange(nw):
-        rs, rf, lv = rs_t[t], rf_t[t], lv_t[t]
-        for row in range(t, H, nw):
-            n_runs = row_runs(face[row], rs, rf)
-            _levels_row(lv, rs, rf, n_runs, shade[row], poly_id, K, span > zero, fl, gain, lo,
-                        flat)
-            copy_into(out, 3 * W * row, lv, 0, 3 * W)
+        _levels_rows(t, nw, face, shade, poly_id, K, span > zero, fl, gain, lo, flat, out, rs_t,
+                     rf_t, lv_t)
+
+
+@njit(cache=CACHE, error_model=ERRORS)
+def _levels_rows(t, nw, face, shade, poly_id, K, graded, fl, gain, lo, flat, out, rs_t, rf_t,
+                 lv_t):
+    """Rows t, t + nw, ... of :func:`to_levels`, with worker t's row buffers; its arrays are
+    borrowed (kernels._config.borrow), so the per-row helpers pay no reference counts."""
+    face, shade, poly_id, K, out = borrow(face), borrow(shade), borrow(poly_id), borrow(K), borrow(out)
+    rs, rf, lv = borrow(rs_t[t]), borrow(rf_t[t]), borrow(lv_t[t])
+    H, W = face.shape
+    for row in range(t, H, nw):
+        n_runs = row_runs(face[row], rs, rf)
+        _levels_row(lv, rs, rf, n_runs, shade[row], poly_id, K, graded, fl, gain, lo, flat)
+        copy_into(out, 3 * W * row, lv, 0, 3 * W)
 
 
 @njit(cache=CACHE, error_model=ERRORS)

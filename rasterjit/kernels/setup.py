@@ -27,7 +27,7 @@ from numba.core import cgutils
 from numba.extending import intrinsic
 
 from ..constants import BOX_CORNERS, FACE_CORNERS, FACE_NORMALS, GUARD_BAND, I_LIMIT
-from ._config import CACHE, ERRORS
+from ._config import CACHE, ERRORS, borrow
 
 
 @intrinsic
@@ -407,6 +407,7 @@ def setup_outlines(pw: np.ndarray, counts: np.ndarray, groups: np.ndarray, view)
 @njit(cache=CACHE, error_model=ERRORS)
 def outlines_in_view(pw, counts, R, t):
     """The world polygons pw[i, :counts[i]] in viewer coordinates (setup_outlines)."""
+    pw, counts, R, t = borrow(pw), borrow(counts), borrow(R), borrow(t)
     m, kmax = pw.shape[0], pw.shape[1]
     pv = np.empty((m, kmax, 3))
     for i in range(m):
@@ -444,6 +445,8 @@ def faces_in_view(lo, hi, ground, Ps, shading, R, t, eye):
     ground as world quads pw (m, 4, 3) with their normals nrm and ids, in viewer coordinates
     pv, with counts (all 4), groups (all 0), the corner factors va (m, 4, 1) and the centre
     factors."""
+    lo, hi, ground, Ps, R, t, eye = (borrow(lo), borrow(hi), borrow(ground), borrow(Ps), borrow(R),
+                                     borrow(t), borrow(eye))   # no reference counts per call
     nb = lo.shape[0]
     ng = ground.shape[0]
     # the boxes by distance from the eye to the box (stable: the scene's order on ties)
@@ -512,6 +515,9 @@ def faces_in_view(lo, hi, ground, Ps, shading, R, t, eye):
 def pack_faces(uv, at, start, src, pw, nrm, ids, K, Ps, centre, limit, R, t, D, s, W, H):
     """setup_faces's last stage: the depth plane of every projected polygon, the edge-on
     ones left out, packed with their diffuse values (see setup_faces)."""
+    uv, at, start, src, pw, nrm, ids, K, Ps, centre, R, t = (
+        borrow(uv), borrow(at), borrow(start), borrow(src), borrow(pw), borrow(nrm), borrow(ids),
+        borrow(K), borrow(Ps), borrow(centre), borrow(R), borrow(t))
     n = len(src)
     # depth planes 1/z_v = A u + B v + C through each face's first corner (T as for a
     # single point when there is one polygon, as the host's matrix product does)
@@ -591,6 +597,7 @@ def setup_segments(axes, axis_end, axis_colors, ray_a, ray_b, ray_color, Ps, mar
     a row (the light) in front of the near plane, the light marker: the segments
     ``marker`` (4, 4) (du0, dv0, du1, dv1) about the centre of the light's pixel in
     marker_color.  Returns (x0, y0, x1, y1, colors)."""
+    view = borrow(view)
     R, t, near, D, s, W, H = view.R, view.t, view.near, view.D, view.scale, view.W, view.H
     na = 3 if axes else 0
     n = na + ray_a.shape[0]
@@ -930,6 +937,7 @@ def fit_extent(lo, hi, extra, R, t, D, near):
     """The largest |x_p| and |y_p| (seed Step 2) of the boxes' vertices and the points extra
     (m, 3) (world, normalised) that lie in front of the near plane; (False, 0, 0) when none
     does.  What the automatic screen scale fits on the screen."""
+    lo, hi, extra, R, t = borrow(lo), borrow(hi), borrow(extra), borrow(R), borrow(t)
     nb = lo.shape[0]
     single = 8 * nb + extra.shape[0] == 1
     found = False
