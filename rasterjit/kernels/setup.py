@@ -430,13 +430,35 @@ def setup_faces(lo: np.ndarray, hi: np.ndarray, K: np.ndarray, ground: np.ndarra
     the polygons (see rasterjit.kernels.raster), the reflectivity of each, the corner
     factors (I, I/z_v times pscale), pscale = the z_v of each polygon's nearest vertex, the
     centre factor and n . (P_s - corner) (exact shading).  Three stages: faces_in_view,
-    project_polygons, pack_faces."""
+    project_polygons, pack_faces; in one compiled call (faces_unclipped) when no polygon
+    needs clipping."""
+    done, packed = faces_unclipped(lo, hi, K, ground, Ps, shading, limit, view)
+    if done:
+        return packed
     pw, nrm, ids, pv, counts, groups, va, centre = faces_in_view(lo, hi, ground, Ps, shading,
                                                                  view.R, view.t, view.eye)
     uv, at, start, src = project_polygons(pv, counts, groups, va, view.near, view.D, view.scale,
                                           view.W, view.H)
     return pack_faces(uv, at, start, src, pw, nrm, ids, K, Ps, centre, limit, view.R, view.t,
                       view.D, view.scale, view.W, view.H)
+
+
+@njit(cache=CACHE, error_model=ERRORS)
+def faces_unclipped(lo, hi, K, ground, Ps, shading, limit, view):
+    """setup_faces in one call for a frame in which no polygon needs clipping (most frames):
+    (True, the packed polygons); (False, nothing) when some polygon does, and the host then
+    runs the stages with the clipping kernel (project_clipped, compiled only then)."""
+    R, t, near, D, s, W, H = view.R, view.t, view.near, view.D, view.scale, view.W, view.H
+    pw, nrm, ids, pv, counts, groups, va, centre = faces_in_view(lo, hi, ground, Ps, shading, R,
+                                                                 t, view.eye)
+    zmin, uvb, clip = screen_bounds(pv, counts, near, D, s, W, H)
+    if clip:
+        pw = pw[:0]
+        uv, at, start, src = project_plain(pv[:0], counts[:0], va[:0], D, s, W, H, uvb[:0])
+    else:
+        uv, at, start, src = project_plain(pv, counts, va, D, s, W, H, uvb)
+    return not clip, pack_faces(uv, at, start, src, pw, nrm, ids, K, Ps, centre, limit, R, t, D,
+                                s, W, H)
 
 
 @njit(cache=CACHE, error_model=ERRORS)
