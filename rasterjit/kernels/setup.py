@@ -391,7 +391,11 @@ def _rows(vy, start, H):
 def setup_outlines(pw: np.ndarray, counts: np.ndarray, groups: np.ndarray, view) -> tuple:
     """The shadow polygons on the ground (world polygons pw[i, :counts[i]], grouped by
     groups) seen through ``view`` (geometry.View), projected and clipped: (vx, vy, start,
-    r0, r1) for the shadow fill."""
+    r0, r1) for the shadow fill; one compiled call (outlines_unclipped) when none needs
+    clipping."""
+    done, packed = outlines_unclipped(pw, counts, view)
+    if done:
+        return packed
     pv = outlines_in_view(pw, counts, view.R, view.t)
     # counts and groups copied: the host's are read-only, and the projection kernels are
     # compiled for the writable arrays setup_faces passes (one build each, not two)
@@ -402,6 +406,23 @@ def setup_outlines(pw: np.ndarray, counts: np.ndarray, groups: np.ndarray, view)
     vy = np.ascontiguousarray(uv[:, 1])
     r0, r1 = _rows(vy, start, view.H)
     return vx, vy, start, r0, r1
+
+
+@njit(cache=CACHE, error_model=ERRORS)
+def outlines_unclipped(pw, counts, view):
+    """setup_outlines in one call when no outline needs clipping: (True, (vx, vy, start, r0,
+    r1)); (False, nothing) when some does (the host then runs the clipping stages)."""
+    near, D, s, W, H = view.near, view.D, view.scale, view.W, view.H
+    pv = outlines_in_view(pw, counts, view.R, view.t)
+    n = counts.copy()       # writable, as setup_faces's: one build of the projection
+    zmin, uvb, clip = screen_bounds(pv, n, near, D, s, W, H)
+    m = 0 if clip else pv.shape[0]
+    uv, at, start, src = project_plain(pv[:m], n[:m], np.empty((m, pv.shape[1], 0)), D, s, W, H,
+                                       uvb[:m])
+    vx = np.ascontiguousarray(uv[:, 0])
+    vy = np.ascontiguousarray(uv[:, 1])
+    r0, r1 = _rows(vy, start, H)
+    return not clip, (vx, vy, start, r0, r1)
 
 
 @njit(cache=CACHE, error_model=ERRORS)
