@@ -241,7 +241,16 @@ def _fit_half(n: int) -> float:
 def _fit_points(scene: Scene, w: World) -> np.ndarray:
     """The world points (normalised) besides the cube vertices that the automatic scale
     keeps on the screen: the origin, axis ends, the light and its rays' shadow points; the
-    ground only in a scene with nothing else."""
+    ground only in a scene with nothing else.  Camera-independent: kept on the World for
+    the scene's axes and rays."""
+    key = (scene.axes, scene.rays)
+    pts = w.fit_points.get(key)
+    if pts is None:
+        pts = w.fit_points[key] = _frozen(_fit_points_of(scene, w))
+    return pts
+
+
+def _fit_points_of(scene: Scene, w: World) -> np.ndarray:
     pts = [np.zeros((1, 3))]
     if scene.axes is not None:
         pts.append(np.eye(3) * scene.axes.length / w.unit)
@@ -275,6 +284,24 @@ class World:
         K[1:] = np.array([c.reflectivity for c in cubes], dtype=np.float64).reshape(n, 3)
         self.K = _frozen(K)
         self.Ps = None if light is None else _frozen(np.asarray(light.position) / unit)
+        self.fit_points: dict = {}      # _fit_points by (axes, rays)
+        self._in_ft: dict = {}          # in_precision by precision
+
+    @functools.cached_property
+    def ground_quad(self) -> np.ndarray:
+        """The ground square as one world quad (1, 4, 3), normalised; (0, 4, 3) without one."""
+        if self.ground is None:
+            return _NO_GROUND
+        return _frozen((pl.ground_corners(self.ground) / self.unit)[None])
+
+    def in_precision(self, ft) -> tuple[Boxes, np.ndarray]:
+        """The boxes (for shadow rays) and K in the kernels' precision ft, made once."""
+        got = self._in_ft.get(ft)
+        if got is None:
+            eps = 1e-9 if ft is np.float64 else 1e-4
+            boxes = Boxes(*(_frozen(np.array(a, dtype=ft)) for a in (self.lo, self.hi, [eps])))
+            got = self._in_ft[ft] = (boxes, _frozen(np.array(self.K, dtype=ft)))
+        return got
 
     @functools.cached_property
     def top_shadow_points(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -357,8 +384,8 @@ def world(scene: Scene, unit: float) -> World:
 
 def _cast(ft, *arrays) -> tuple[np.ndarray, ...]:
     """The arrays in precision ft, contiguous and writable (as the kernels are compiled for)."""
-    return tuple(np.ascontiguousarray(a, dtype=ft) if a.flags.writeable else np.array(a, dtype=ft)
-                 for a in arrays)
+    return tuple(a if a.dtype == ft and a.flags.c_contiguous and a.flags.writeable
+                 else np.array(a, dtype=ft) for a in arrays)
 
 
 def shadow_grid(scene: Scene, unit: float, needed: bool) -> Grid:
@@ -371,7 +398,7 @@ _NO_GRID = Grid(*shadowgrid.empty())
 
 
 _NONE = np.empty(0)
-_NO_GROUND = np.empty((0, 4, 3))
+_NO_GROUND = _frozen(np.empty((0, 4, 3)))   # read-only like World.ground_quad: one build
 #: Stand-ins for a missing light, read-only like World.Ps (so the set-up compiles once).
 _NO_LIGHT = _frozen(np.zeros(3))
 _NO_LIGHTS = _frozen(np.empty((0, 3)))
@@ -380,8 +407,7 @@ _NO_LIGHTS = _frozen(np.empty((0, 3)))
 def _faces(scene: Scene, view: View, w: World, shading: str, limit: float) -> tuple:
     """The visible cube faces (nearest cube first) and the ground, packed for the raster
     kernel with the diffuse values `shading` needs (kernels.setup.setup_faces)."""
-    g = scene.ground
-    ground = (pl.ground_corners(g) / w.unit)[None] if g is not None and view.eye[2] > 0 else _NO_GROUND
+    ground = w.ground_quad if view.eye[2] > 0 else _NO_GROUND
     if not scene.cubes and not len(ground):   # nothing to set up (and compile)
         return _NO_FACES
     Ps = w.Ps
@@ -498,8 +524,7 @@ def build(scene: Scene, shading: str = "bilinear", precision=np.float64, shadows
             n_dot_r if m == "exact" else None)
     shade = Shading(*(None if a is None else _cast(ft, a)[0] for a in read),
                     *_cast(ft, cam.eye, light, ray0, ray_u, ray_v))
-    eps = 1e-9 if ft is np.float64 else 1e-4
-    boxes = Boxes(*_cast(ft, w.lo, w.hi, np.array([eps])))
+    boxes, K = w.in_precision(ft)
     lines = _segments(scene, view, w) if with_lines else _NO_SEGMENTS
     vxf, vyf, planef = _cast(ft, vx, vy, plane)
     return FramePlan(
@@ -507,4 +532,4 @@ def build(scene: Scene, shading: str = "bilinear", precision=np.float64, shadows
         mode=mode, shadow_mode=shadow_mode,
         polygons=Polygons(vxf, vyf, start, r0, r1, planef, poly_id), refl=refl, shading=shade,
         shadows=outlines, boxes=boxes,
-        grid=shadow_grid(scene, w.unit, shadow_mode == SHADOW_RAYS), K=w.K.astype(ft), lines=lines)
+        grid=shadow_grid(scene, w.unit, shadow_mode == SHADOW_RAYS), K=K, lines=lines)
