@@ -158,8 +158,12 @@ def test_the_plan_is_typed_and_in_the_kernels_precision():
                     if a is None:
                         continue
                     want = np.int64 if name in ("start", "r0", "r1", "poly_id") else ft
-                    assert a.dtype == want and a.flags.c_contiguous and a.flags.writeable, (
-                        type(rec).__name__, name)
-            assert g.K.dtype == ft and g.lines.colors.dtype == np.uint8 and g.lines.x0.dtype == np.float64
+                    # the frame's own arrays are writable; the boxes are the scene's, made
+                    # once a precision and shared by its frames, so read-only
+                    shared = rec is g.boxes
+                    assert a.dtype == want and a.flags.c_contiguous, (type(rec).__name__, name)
+                    assert a.flags.writeable != shared, (type(rec).__name__, name)
+            assert g.K.dtype == ft and not g.K.flags.writeable
+            assert g.lines.colors.dtype == np.uint8 and g.lines.x0.dtype == np.float64
             assert g.shadow_mode == (rj.kernels.SHADOW_POLYGONS if shadows == "polygon" else rj.kernels.SHADOW_RAYS)
             assert (len(g.shadows.r0) > 0) == (shadows == "polygon")

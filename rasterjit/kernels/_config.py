@@ -74,8 +74,9 @@ def borrow(typingctx, value):
     holds no reference to its memory (a null meminfo), so passing it to a helper costs no
     reference count.  Numba counts references with an atomic add and subtract for every
     array a compiled call takes; for a kernel's per-row helpers that was as much time as the
-    pixels.  Only for arrays that outlive the view: a kernel's arguments (the caller owns
-    them), or views of buffers that stay in use after the view's last use."""
+    pixels.  Only for arrays that outlive the view: a function's own arguments (its caller
+    holds them for the call), or, inside a loop, an array made before the loop (the loop
+    keeps it alive) for views used only in that loop's body."""
     def codegen(context, builder, sig, args):
         return _borrowed(context, builder, value, args[0])
     return value(value), codegen

@@ -32,7 +32,7 @@ import numpy as np
 from numba import njit, prange
 from numba import uint64 as U
 
-from ._config import CACHE, ERRORS, WORKERS, parallel_kernel
+from ._config import CACHE, ERRORS, WORKERS, borrow, parallel_kernel
 
 
 @njit(cache=CACHE, inline="always")
@@ -246,13 +246,14 @@ def draw_lines(rgb, x0, y0, x1, y1, colors, workers=WORKERS):
     nb = (H + h - 1) // h
     for t in prange(nw):
         offsets = np.empty(max(H, W), np.uint64)
+        kind_t, seg_t = borrow(kind), borrow(seg)   # no reference counts a segment (see borrow)
         g0, step = _bands_of(t, nb, nw)
         for g in range(g0, nb, step):
             r0, r1 = g * h, min(H, (g + 1) * h)
             for i in range(len(x0)):
                 if rows[i, 0] >= r1 or rows[i, 1] < r0:
                     continue
-                a0, b0, a1, m, x_major, k0, k1 = _band_window(kind, seg, i, r0, r1, *BRESENHAM)
+                a0, b0, a1, m, x_major, k0, k1 = _band_window(kind_t, seg_t, i, r0, r1, *BRESENHAM)
                 sk, sj = _strides(x_major, W)
                 # the pixels' offsets first (a loop that vectorises), then the stores
                 ka, n = int(k0), int(k1 - k0) + 1
@@ -298,13 +299,14 @@ def draw_lines_wu(rgb, x0, y0, x1, y1, colors, workers=WORKERS):
     for t in prange(nw):
         jb = np.empty(max(H, W))
         wb = np.empty((max(H, W), 2))
+        kind_t, seg_t = borrow(kind), borrow(seg)
         g0, step = _bands_of(t, nb, nw)
         for g in range(g0, nb, step):
             r0, r1 = g * h, min(H, (g + 1) * h)
             for i in range(len(x0)):
                 if rows[i, 0] >= r1 or rows[i, 1] < r0:
                     continue
-                a0, b0, a1, m, x_major, k0, k1 = _band_window(kind, seg, i, r0, r1, *WU)
+                a0, b0, a1, m, x_major, k0, k1 = _band_window(kind_t, seg_t, i, r0, r1, *WU)
                 ka, n = int(k0), int(k1 - k0) + 1
                 _wu_run(jb, wb, ka, n, a0, a1, b0, m)
                 # the run has j in q0 - 1 .. q1, the band's rows or the screen's columns:
