@@ -21,8 +21,10 @@ import weakref
 
 import numpy as np
 
-#: Arrays smaller than this are allocated normally.
-MIN_BYTES = 1 << 20
+#: Arrays smaller than this are allocated normally (the allocator reuses such blocks
+#: itself; larger ones it maps fresh, a page fault every 4 KiB, which at 640 x 480 cost
+#: ~0.5 ms a frame when this was 1 MiB).
+MIN_BYTES = 1 << 18
 #: Bytes of free blocks the pool keeps at most (the least recently freed are let go first).
 MAX_BYTES = 1 << 28
 
