@@ -33,3 +33,6 @@ LIGHT_MARKER = 3.0
 IDS, FLAT, BILINEAR, PERSPECTIVE, EXACT = 0, 1, 2, 3, 4
 #: Shadow modes of the raster kernel: none, the shadow polygons on the ground, shadow rays.
 NO_SHADOWS, SHADOW_POLYGONS, SHADOW_RAYS = 0, 1, 2
+#: Rows of a frame with at most this many runs of one polygon (kernels.raster.row_runs)
+#: keep them for the post-processing, which then need not find them again.
+ROW_RUNS = 32

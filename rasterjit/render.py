@@ -19,6 +19,7 @@ import numba
 import numpy as np
 
 from . import buffers, geometry, kernels
+from .constants import ROW_RUNS
 from .frame import Frame, LazyArrays
 from .scene import Scene, SceneError
 
@@ -51,6 +52,7 @@ class _Pass:
 
     face: np.ndarray        # (H, W) int16 (or int32) polygon index, -1 background
     shadow: np.ndarray      # (H, W) bool
+    runs: kernels.Runs      # each row's runs of one polygon, as rasterize found them
     shade: np.ndarray       # (H, W) ft diffuse factor of surface pixels (0 in shadow)
     plane: np.ndarray       # (n, 3) the polygons' depth planes
     poly_id: np.ndarray     # (n,) Frame id of each polygon
@@ -187,10 +189,17 @@ def _no_surfaces(H: int, W: int, ft, threads: int) -> _Pass:
     """A pass that rasterizes nothing: background everywhere."""
     none = np.empty(0, dtype=ft)
     return _Pass(face=buffers.full((H, W), -1, _index_type(0)), shadow=buffers.full((H, W), False, np.bool_),
+                 runs=_no_runs(H, _index_type(0)),
                  shade=np.empty((0, 0), dtype=ft),
                  plane=np.empty((0, 3), dtype=ft),
                  poly_id=np.empty(0, np.int64), refl=np.empty((0, 3)), mode=kernels.IDS,
                  i_range=(math.inf, -math.inf), threads=threads)
+
+
+def _no_runs(H: int, index_type) -> kernels.Runs:
+    """Room for each row's runs (kernels.Runs), none kept yet."""
+    return kernels.Runs(np.zeros(H, np.int64), buffers.empty((H, ROW_RUNS + 1), np.int64),
+                        buffers.empty((H, ROW_RUNS), index_type))
 
 
 def _index_type(n: int):
@@ -210,13 +219,14 @@ def _rasterize(g: geometry.FramePlan, threads: int, stages: list[str]) -> _Pass:
     face = buffers.empty((H, W), _index_type(g.n_polygons))
     shadow = buffers.empty((H, W), np.bool_)
     shade = buffers.empty((H, W), g.ft)
-    lo, hi = _kernel(kernels.rasterize, threads)(face, shadow, shade, f, g.mode, g.shading,
+    runs = _no_runs(H, face.dtype)
+    lo, hi = _kernel(kernels.rasterize, threads)(face, shadow, shade, runs, f, g.mode, g.shading,
                                                  g.shadow_mode, g.shadows, g.rays(), g.K, g.ft,
                                                  _workers(threads))
     stages.append(_STAGE[g.mode])
     if g.shadow_mode != kernels.NO_SHADOWS:
         stages.append("fill_shadow" if g.shadow_mode == kernels.SHADOW_POLYGONS else "shadow_rays")
-    return _Pass(face=face, shadow=shadow, shade=shade, plane=f.plane, poly_id=f.poly_id,
+    return _Pass(face=face, shadow=shadow, runs=runs, shade=shade, plane=f.plane, poly_id=f.poly_id,
                  refl=g.refl, mode=g.mode, i_range=(float(lo), float(hi)), threads=threads)
 
 
@@ -237,7 +247,7 @@ def _post(scene: Scene, g: geometry.FramePlan, p: _Pass, rgb: np.ndarray, thread
     if not lo <= hi:  # surfaces were set up but none covers a sample
         rgb.fill(0)
         return (math.nan, math.nan)
-    _kernel(kernels.to_levels, threads)(p.face, p.shade, p.poly_id, g.K, lo, hi,
+    _kernel(kernels.to_levels, threads)(p.face, p.shade, p.runs, p.poly_id, g.K, lo, hi,
                                         float(scene.screen.floor), rgb, g.ft, _workers(threads))
     stages.append("post")
     return (lo / g.unit ** 2, hi / g.unit ** 2)

@@ -29,3 +29,10 @@ def run_cli(*args: str, timeout: float = 300, cwd=None) -> subprocess.CompletedP
     """Run the real console entry point in a fresh interpreter (in `cwd`, default this one's)."""
     return subprocess.run([sys.executable, "-m", "rasterjit", *args], capture_output=True,
                           text=True, timeout=timeout, cwd=cwd)
+
+
+def no_runs(H: int, index_type) -> "rj.kernels.Runs":
+    """A kernels.Runs with no row's runs kept: to_levels then finds them itself."""
+    from rasterjit.constants import ROW_RUNS
+    return rj.kernels.Runs(np.zeros(H, np.int64), np.empty((H, ROW_RUNS + 1), np.int64),
+                           np.empty((H, ROW_RUNS), index_type))

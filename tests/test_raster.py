@@ -9,7 +9,7 @@ import rasterjit as rj
 from rasterjit import geometry
 from bench.flat_fill import fill_flat
 
-from helpers import with_scale
+from helpers import no_runs, with_scale
 
 
 def _coverage(tris: np.ndarray, H: int, W: int) -> np.ndarray:
@@ -412,8 +412,8 @@ def _ids_pass(polys: geometry.Polygons, H: int, W: int) -> np.ndarray:
     from rasterjit import kernels
     g = geometry.build(rj.demo_scene())
     face = np.empty((H, W), np.int16)
-    kernels.rasterize.serial(face, np.empty((H, W), np.bool_), np.empty((H, W)), polys, kernels.IDS,
-                             g.shading, kernels.NO_SHADOWS, g.shadows, None, g.K,
+    kernels.rasterize.serial(face, np.empty((H, W), np.bool_), np.empty((H, W)), no_runs(H, face.dtype),
+                             polys, kernels.IDS, g.shading, kernels.NO_SHADOWS, g.shadows, None, g.K,
                              np.float64, 1)
     return face
 

@@ -9,7 +9,7 @@ from ..constants import (BILINEAR, EXACT, FLAT, IDS, NO_SHADOWS, PERSPECTIVE, SH
                          SHADOW_RAYS)
 from .lines import draw_lines, draw_lines_wu
 from .post import finish, ids_of, resolve, to_levels
-from .raster import rasterize
+from .raster import Runs, rasterize
 from .setup import setup_faces, setup_outlines, setup_segments, shadow_hulls
 
 #: The drawing kernels (each has a serial twin, see _config.parallel_kernel).

@@ -44,8 +44,8 @@ def _clamp(x, lo, hi):
 def _axis_range(a0, a1, b0, b1, n_major, n_minor, margin):
     """Major-axis pixel range [lo, hi] of the segment a0 <= a1 whose minor coordinate is
     within `margin` pixels of the screen; pixel-index space (pixel centres at integers)."""
-    lo = math.floor(_clamp(a0, -2.0, n_major + 1.0) + 0.5)
-    hi = math.floor(_clamp(a1, -2.0, n_major + 1.0) + 0.5)
+    lo = np.floor(_clamp(a0, -2.0, n_major + 1.0) + 0.5)
+    hi = np.floor(_clamp(a1, -2.0, n_major + 1.0) + 0.5)
     lo = max(lo, 0.0)
     hi = min(hi, n_major - 1.0)
     if a1 != a0:
@@ -55,8 +55,8 @@ def _axis_range(a0, a1, b0, b1, n_major, n_minor, margin):
             cb = a0 + (n_minor - 0.5 + margin - b0) / m
             if ca > cb:
                 ca, cb = cb, ca
-            lo = max(lo, math.floor(_clamp(ca, -2.0, n_major + 1.0)))
-            hi = min(hi, math.ceil(_clamp(cb, -2.0, n_major + 1.0)))
+            lo = max(lo, np.floor(_clamp(ca, -2.0, n_major + 1.0)))
+            hi = min(hi, np.ceil(_clamp(cb, -2.0, n_major + 1.0)))
     return lo, hi
 
 
@@ -121,7 +121,7 @@ def _minor(k, a0, b0, m, off):
     line's minor coordinate: Bresenham's pixel for off = 0.5, the first of Wu's two for
     off = 0.  Monotone in k (every rounding step is), so the k whose minor pixel lies in a
     range are a run."""
-    return math.floor(b0 + (k - a0) * m + off)
+    return np.floor(b0 + (k - a0) * m + off)
 
 
 @njit(cache=CACHE, inline="always")
@@ -216,11 +216,11 @@ def _band_window(kind, seg, i, r0, r1, off, reach):
     ka = a0 + (q0 - off - b0) * seg[i, 7]          # where b + off crosses q0 and q1 + 1
     kb = a0 + (q1 + 1.0 - off - b0) * seg[i, 7]
     if m > 0.0:
-        k0 = max(lo, math.ceil(_clamp(ka, lo - 1.0, hi + 1.0)))
-        k1 = min(hi, math.ceil(_clamp(kb, lo - 1.0, hi + 1.0)) - 1.0)
+        k0 = max(lo, np.ceil(_clamp(ka, lo - 1.0, hi + 1.0)))
+        k1 = min(hi, np.ceil(_clamp(kb, lo - 1.0, hi + 1.0)) - 1.0)
     else:
-        k0 = max(lo, math.floor(_clamp(kb, lo - 1.0, hi + 1.0)) + 1.0)
-        k1 = min(hi, math.floor(_clamp(ka, lo - 1.0, hi + 1.0)))
+        k0 = max(lo, np.floor(_clamp(kb, lo - 1.0, hi + 1.0)) + 1.0)
+        k1 = min(hi, np.floor(_clamp(ka, lo - 1.0, hi + 1.0)))
     while k0 > lo and _in(_minor(k0 - 1.0, a0, b0, m, off), q0, q1):
         k0 -= 1.0
     while k0 <= hi and not _in(_minor(k0, a0, b0, m, off), q0, q1):
@@ -276,7 +276,7 @@ def _wu_run(jb, wb, k0, n, a0, a1, b0, m):
         span = min(a1, k + 0.5) - max(a0, k - 0.5)
         span = 1.0 if point else min(max(span, 0.0), 1.0)
         b = b0 + (k - a0) * m
-        j = math.floor(b)
+        j = np.floor(b)
         frac = b - j
         jb[q] = j
         wb[q, 0] = (1.0 - frac) * span

@@ -13,11 +13,12 @@ from .raster import copy_into, depth_row, row_runs
 
 
 @parallel_kernel(error_model=ERRORS)
-def to_levels(face, shade, poly_id, K, i_min, i_max, floor, rgb, ft, workers):
+def to_levels(face, shade, runs, poly_id, K, i_min, i_max, floor, rgb, ft, workers):
     """L = floor + (255 - floor)(I - I_min)/(I_max - I_min), rounded, with I_c = K[id, c] shade
-    on surface pixels, in precision ft; background pixels (face < 0) black.  ``face`` and
-    ``shade`` are rasterize's: the visible polygon and the diffuse factor (0 in shadow) of
-    every pixel.  A uniform frame (I_max = I_min) is at 255 when lit and at the floor when
+    on surface pixels, in precision ft; background pixels (face < 0) black.  ``face``,
+    ``shade`` and ``runs`` are rasterize's: the visible polygon and the diffuse factor (0 in
+    shadow) of every pixel, and the rows' runs (raster.Runs; a row without them kept is
+    walked again).  A uniform frame (I_max = I_min) is at 255 when lit and at the floor when
     dark.  Worker t of ``workers`` (one a thread) does rows t, t + workers, ...."""
     H, W = face.shape
     zero = ft(0.0)
@@ -32,20 +33,26 @@ def to_levels(face, shade, poly_id, K, i_min, i_max, floor, rgb, ft, workers):
     rf_t = np.empty((nw, W), face.dtype)
     lv_t = np.empty((nw, 3 * W), np.uint8)   # a row's levels, in cache until copied out
     for t in prange(nw):
-        _levels_rows(t, nw, face, shade, poly_id, K, span > zero, fl, gain, lo, flat, out, rs_t,
-                     rf_t, lv_t)
+        _levels_rows(t, nw, face, shade, runs, poly_id, K, span > zero, fl, gain, lo, flat, out,
+                     rs_t, rf_t, lv_t)
 
 
 @njit(cache=CACHE, error_model=ERRORS)
-def _levels_rows(t, nw, face, shade, poly_id, K, graded, fl, gain, lo, flat, out, rs_t, rf_t,
-                 lv_t):
+def _levels_rows(t, nw, face, shade, runs, poly_id, K, graded, fl, gain, lo, flat, out, rs_t,
+                 rf_t, lv_t):
     """Rows t, t + nw, ... of :func:`to_levels`, with worker t's row buffers; its arrays are
     borrowed (kernels._config.borrow), so the per-row helpers pay no reference counts."""
     face, shade, poly_id, K, out = borrow(face), borrow(shade), borrow(poly_id), borrow(K), borrow(out)
-    rs, rf, lv = borrow(rs_t[t]), borrow(rf_t[t]), borrow(lv_t[t])
+    runs = borrow(runs)
+    rs_w, rf_w, lv = borrow(rs_t[t]), borrow(rf_t[t]), borrow(lv_t[t])
     H, W = face.shape
     for row in range(t, H, nw):
-        n_runs = row_runs(face[row], rs, rf)
+        n_runs = runs.count[row]
+        if n_runs > 0:
+            rs, rf = runs.start[row], runs.poly[row]
+        else:
+            rs, rf = rs_w, rf_w
+            n_runs = row_runs(face[row], rs, rf)
         _levels_row(lv, rs, rf, n_runs, shade[row], poly_id, K, graded, fl, gain, lo, flat)
         copy_into(out, 3 * W * row, lv, 0, 3 * W)
 

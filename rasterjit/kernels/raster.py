@@ -38,7 +38,7 @@ from numba import njit, prange
 from numba import uint64 as U
 
 from ..constants import (BILINEAR, EXACT, FLAT, I_LIMIT, IDS, NO_SHADOWS, PERSPECTIVE,  # noqa: F401
-                         SHADOW_POLYGONS, SHADOW_RAYS)
+                         ROW_RUNS, SHADOW_POLYGONS, SHADOW_RAYS)
 from ._config import CACHE, ERRORS, borrow, parallel_kernel
 from .shadowgrid import blocked_in, marches, test_all, under_no_shadow
 
@@ -262,20 +262,31 @@ def _nearest_polygons(fr, izr, row, yc, vx, vy, start, r0, r1, plane, first, ite
 
 
 @njit(cache=CACHE, error_model=ERRORS)
-def _shadow_polygons_row(fr, shr, sr, row, yc, poly_id, spoly, first, items):
+def _shadow_polygons_row(rs, rf, n_runs, shr, sr, row, yc, poly_id, spoly, first, items):
     """Shadow polygons on the ground: visible ground pixels (polygon id 0) of the row inside
     one receive no direct light (shade 0) and are marked in the shadow mask; the row visits
-    its bin of shadow polygons (items[first[row]:first[row + 1]], bin_rows)."""
+    its bin of shadow polygons (items[first[row]:first[row + 1]], bin_rows), and each
+    shadow span the row's ground runs (row_runs) it overlaps, so the pixel loops are plain
+    fills."""
     svx, svy, sstart, sr0, sr1 = spoly.vx, spoly.vy, spoly.start, spoly.r0, spoly.r1
-    W = len(fr)
+    W = rs[n_runs]
     for k in range(first[row], first[row + 1]):
         s = items[k]
         c0, c1 = span_cols(svx, svy, sstart, sr0, sr1, s, row, yc, W)
-        for col in range(c0, c1):
-            f = fr[col]
+        if c0 >= c1:
+            continue
+        for r in range(n_runs):
+            a = max(rs[r], c0)
+            b = min(rs[r + 1], c1)
+            if a >= b:
+                if rs[r] >= c1:
+                    break
+                continue
+            f = rf[r]
             if f >= 0 and poly_id[f] == 0:
-                sr[col] = True
-                shr[col] = 0.0
+                for col in range(U(a), U(b)):
+                    sr[col] = True
+                    shr[col] = 0.0
 
 
 @njit(cache=CACHE, error_model=ERRORS)
@@ -430,6 +441,16 @@ def _store_surface(out, shr, rs, rf, n_runs):
         k = e
 
 
+class Runs(NamedTuple):
+    """Each row's runs (row_runs) as rasterize found them, for the post-processing: row r
+    has count[r] runs, starting at columns start[r, :count[r] + 1] and showing polygons
+    poly[r, :count[r]]; count 0 where they were not kept (more than fit, or not found)."""
+
+    count: np.ndarray       # (H,) int64
+    start: np.ndarray       # (H, ROW_RUNS + 1) int64
+    poly: np.ndarray        # (H, ROW_RUNS), the face buffer's type
+
+
 class RowBuffers(NamedTuple):
     """Each worker's row buffers (row t of each is worker t's): depth, shade, visible
     polygon, shadow mask, and the row's runs (starts, polygons; row_runs)."""
@@ -443,13 +464,13 @@ class RowBuffers(NamedTuple):
 
 
 @njit(cache=CACHE, error_model=ERRORS)
-def _worker_rows(t, nw, face, shadow, shade, polys, mode, sp, shadow_mode, spoly, rays, K, ft,
-                 first, items, sfirst, sitems, bufs):
+def _worker_rows(t, nw, face, shadow, shade, runs, polys, mode, sp, shadow_mode, spoly, rays, K,
+                 ft, first, items, sfirst, sitems, bufs):
     """Rows t, t + nw, ... of :func:`rasterize`; returns their (I_min, I_max).  Every array
     it is handed is borrowed (kernels._config.borrow: the caller holds them), so the
     per-row helpers pay no reference counts."""
     face, shadow, shade, K = borrow(face), borrow(shadow), borrow(shade), borrow(K)
-    polys, sp, spoly, rays_ = borrow(polys), borrow(sp), borrow(spoly), borrow(rays)
+    runs, polys, sp, spoly, rays_ = borrow(runs), borrow(polys), borrow(sp), borrow(spoly), borrow(rays)
     first, items, sfirst, sitems = borrow(first), borrow(items), borrow(sfirst), borrow(sitems)
     bufs = borrow(bufs)
     vx, vy, start, r0, r1 = polys.vx, polys.vy, polys.start, polys.r0, polys.r1
@@ -465,12 +486,17 @@ def _worker_rows(t, nw, face, shadow, shade, polys, mode, sp, shadow_mode, spoly
         _nearest_polygons(fr, izr, row, yc, vx, vy, start, r0, r1, plane, first, items, ft)
         for col in range(W):
             sr[col] = False
+        runs.count[row] = 0
         if mode != IDS:
             n_runs = row_runs(fr, rs, rf)
+            if n_runs <= ROW_RUNS:
+                runs.count[row] = n_runs
+                copy_into(runs.start[row], 0, rs, 0, n_runs + 1)
+                copy_into(runs.poly[row], 0, rf, 0, n_runs)
             shade_row(mode, rs, rf, n_runs, shr, yc, vx, vy, start, plane,
                       sp.vI, sp.pscale, sp.value, sp.n_dot_r, sp, ft)
             if shadow_mode == SHADOW_POLYGONS:
-                _shadow_polygons_row(fr, shr, sr, row, yc, poly_id, spoly, sfirst, sitems)
+                _shadow_polygons_row(rs, rf, n_runs, shr, sr, row, yc, poly_id, spoly, sfirst, sitems)
             elif rays is not None:
                 _shadow_rays_row(fr, izr, shr, sr, yc, poly_id, K, sp, rays_, ft)
             a, b = _row_range(rs, rf, n_runs, shr, poly_id, K, a, b)
@@ -481,7 +507,7 @@ def _worker_rows(t, nw, face, shadow, shade, polys, mode, sp, shadow_mode, spoly
 
 
 @parallel_kernel(error_model=ERRORS)
-def rasterize(face, shadow, shade, polys, mode, sp, shadow_mode, spoly, rays, K, ft, workers):
+def rasterize(face, shadow, shade, runs, polys, mode, sp, shadow_mode, spoly, rays, K, ft, workers):
     """Visibility, diffuse shading, shadows and the frame's intensity range in one pass over
     the rows (each row's depth and shade stay in a row buffer, in cache, and never go to
     memory).
@@ -489,7 +515,8 @@ def rasterize(face, shadow, shade, polys, mode, sp, shadow_mode, spoly, rays, K,
     Writes ``face`` (H, W): the index of the polygon visible at each pixel centre (-1:
     background), ``shadow`` (H, W): pixels in a cube's shadow, and ``shade`` (H, W): the
     diffuse factor of every surface pixel, 0 in shadow (background pixels, and every pixel
-    in mode IDS, are not written), from the polygons ``polys`` (geometry.Polygons: vx, vy,
+    in mode IDS, are not written), and ``runs`` (:class:`Runs`: each row's runs, for
+    to_levels), from the polygons ``polys`` (geometry.Polygons: vx, vy,
     start, r0, r1, plane, poly_id).  mode is IDS (visibility only) or a shading mode of
     :func:`shade_row` (``sp`` its arrays, geometry.Shading); shadow_mode SHADOW_POLYGONS
     fills the shadow polygons ``spoly`` (geometry.Outlines: vx, vy, start, r0, r1) on the
@@ -519,7 +546,7 @@ def rasterize(face, shadow, shade, polys, mode, sp, shadow_mode, spoly, rays, K,
                       np.empty((nw, W), np.bool_), np.empty((nw, W + 1), np.int64),
                       np.empty((nw, W), face.dtype))
     for t in prange(nw):
-        lo[t], hi[t] = _worker_rows(t, nw, face, shadow, shade, polys, mode, sp, shadow_mode,
+        lo[t], hi[t] = _worker_rows(t, nw, face, shadow, shade, runs, polys, mode, sp, shadow_mode,
                                     spoly, rays, K, ft, first, items, sfirst, sitems, bufs)
     a = np.inf
     b = -np.inf
