@@ -461,3 +461,25 @@ def test_at_equal_depth_the_earlier_polygon_wins():
         face = _ids_pass(_polys(np.stack([first, second]), planes, H), H, W)
         assert (face[5:15, 8:20] == 0).all()
         assert (face == 1).any() and (face == 0).any()
+
+
+@pytest.mark.parametrize("W", [1, 7, 8, 9, 160, 1923])
+def test_row_runs_are_the_rows_stretches_of_one_polygon(W):
+    """row_runs (change marks read eight columns at a time) against a plain scan: runs of
+    every length, changes on and beside the 8-column word boundaries, a row of one run."""
+    from rasterjit.kernels.raster import row_runs
+    rng = np.random.default_rng(W)
+    for trial in range(60):
+        if trial == 0:
+            fr = np.full(W, 3, np.int16)
+        else:
+            p_change = (0.02, 0.2, 0.9)[trial % 3]
+            fr = np.cumsum(rng.random(W) < p_change).astype(np.int16) % 5 - 1
+        rs = np.empty(W + 1, np.int64)
+        rf = np.empty(W, np.int16)
+        mask = np.empty(8 * ((W + 7) // 8), np.uint8)
+        n = row_runs(fr, rs, rf, mask)
+        starts = [0] + [c for c in range(1, W) if fr[c] != fr[c - 1]]
+        assert n == len(starts)
+        assert list(rs[:n + 1]) == starts + [W]
+        assert list(rf[:n]) == [fr[c] for c in starts]

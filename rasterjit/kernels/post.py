@@ -32,19 +32,20 @@ def to_levels(face, shade, runs, poly_id, K, i_min, i_max, floor, rgb, ft, worke
     rs_t = np.empty((nw, W + 1), np.int64)
     rf_t = np.empty((nw, W), face.dtype)
     lv_t = np.empty((nw, 3 * W), np.uint8)   # a row's levels, in cache until copied out
+    mk_t = np.empty((nw, 8 * ((W + 7) // 8)), np.uint8)   # row_runs' change marks
     for t in prange(nw):
         _levels_rows(t, nw, face, shade, runs, poly_id, K, span > zero, fl, gain, lo, flat, out,
-                     rs_t, rf_t, lv_t)
+                     rs_t, rf_t, lv_t, mk_t)
 
 
 @njit(cache=CACHE, error_model=ERRORS)
 def _levels_rows(t, nw, face, shade, runs, poly_id, K, graded, fl, gain, lo, flat, out, rs_t,
-                 rf_t, lv_t):
+                 rf_t, lv_t, mk_t):
     """Rows t, t + nw, ... of :func:`to_levels`, with worker t's row buffers; its arrays are
     borrowed (kernels._config.borrow), so the per-row helpers pay no reference counts."""
     face, shade, poly_id, K, out = borrow(face), borrow(shade), borrow(poly_id), borrow(K), borrow(out)
     runs = borrow(runs)
-    rs_w, rf_w, lv = borrow(rs_t[t]), borrow(rf_t[t]), borrow(lv_t[t])
+    rs_w, rf_w, lv, mk = borrow(rs_t[t]), borrow(rf_t[t]), borrow(lv_t[t]), borrow(mk_t[t])
     H, W = face.shape
     for row in range(t, H, nw):
         n_runs = runs.count[row]
@@ -52,7 +53,7 @@ def _levels_rows(t, nw, face, shade, runs, poly_id, K, graded, fl, gain, lo, fla
             rs, rf = runs.start[row], runs.poly[row]
         else:
             rs, rf = rs_w, rf_w
-            n_runs = row_runs(face[row], rs, rf)
+            n_runs = row_runs(face[row], rs, rf, mk)
         _levels_row(lv, rs, rf, n_runs, shade[row], poly_id, K, graded, fl, gain, lo, flat)
         copy_into(out, 3 * W * row, lv, 0, 3 * W)
 

@@ -36,6 +36,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit, prange
 from numba import uint64 as U
+from numba.cpython.unsafe.numbers import trailing_zeros
 
 from ..constants import (BILINEAR, EXACT, FLAT, I_LIMIT, IDS, NO_SHADOWS, PERSPECTIVE,  # noqa: F401
                          ROW_RUNS, SHADOW_POLYGONS, SHADOW_RAYS)
@@ -115,23 +116,34 @@ def depth_row(plane, f, yc):
 
 
 @njit(cache=CACHE, error_model=ERRORS)
-def row_runs(fr, rs, rf):
+def row_runs(fr, rs, rf, mask):
     """The row's runs of one polygon (``fr``: the visible polygon of every column, -1
     background): run k covers columns rs[k]:rs[k + 1] and shows polygon rf[k].  Returns the
     number of runs.  Every per-pixel pass over a row walks these runs, so it does its
-    per-polygon work once a run (a row has a handful) and its pixel loops are plain."""
+    per-polygon work once a run (a row has a handful) and its pixel loops are plain.
+
+    ``mask``: a uint8 row buffer of len(fr) rounded up to a multiple of 8, 8-byte aligned.
+    A loop that vectorises marks the columns where the polygon changes, and the marks are
+    read eight at a time (as one 64-bit word; a word without a mark is skipped whole)."""
     W = len(fr)
-    f = fr[0]
-    n = 0
-    rs[0] = 0
-    rf[0] = f
+    n8 = (W + 7) // 8
+    mask[0] = 0
     for col in range(U(1), U(W)):
-        g = fr[col]
-        if g != f:
+        mask[col] = np.uint8(fr[col] != fr[col - U(1)])
+    for col in range(W, 8 * n8):
+        mask[col] = 0
+    words = mask.view(np.uint64)
+    rs[0] = 0
+    rf[0] = fr[0]
+    n = 0
+    for w in range(n8):
+        x = words[w]
+        while x != 0:
+            col = 8 * w + (trailing_zeros(x) >> 3)   # little-endian: byte i is column 8w + i
             n += 1
             rs[n] = col
-            rf[n] = g
-            f = g
+            rf[n] = fr[col]
+            x &= x - np.uint64(1)
     n += 1
     rs[n] = W
     return n
@@ -453,7 +465,7 @@ class Runs(NamedTuple):
 
 class RowBuffers(NamedTuple):
     """Each worker's row buffers (row t of each is worker t's): depth, shade, visible
-    polygon, shadow mask, and the row's runs (starts, polygons; row_runs)."""
+    polygon, shadow mask, and the row's runs (starts, polygons, change marks; row_runs)."""
 
     izr: np.ndarray
     shr: np.ndarray
@@ -461,6 +473,7 @@ class RowBuffers(NamedTuple):
     sr: np.ndarray
     rs: np.ndarray
     rf: np.ndarray
+    mk: np.ndarray
 
 
 @njit(cache=CACHE, error_model=ERRORS)
@@ -477,8 +490,8 @@ def _worker_rows(t, nw, face, shadow, shade, runs, polys, mode, sp, shadow_mode,
     plane, poly_id = polys.plane, polys.poly_id
     H, W = face.shape
     half = ft(0.5)
-    izr, shr, fr, sr, rs, rf = (bufs.izr[t], bufs.shr[t], bufs.fr[t], bufs.sr[t], bufs.rs[t],
-                                bufs.rf[t])
+    izr, shr, fr, sr, rs, rf, mk = (bufs.izr[t], bufs.shr[t], bufs.fr[t], bufs.sr[t], bufs.rs[t],
+                                    bufs.rf[t], bufs.mk[t])
     a = np.inf
     b = -np.inf
     for row in range(t, H, nw):
@@ -488,7 +501,7 @@ def _worker_rows(t, nw, face, shadow, shade, runs, polys, mode, sp, shadow_mode,
             sr[col] = False
         runs.count[row] = 0
         if mode != IDS:
-            n_runs = row_runs(fr, rs, rf)
+            n_runs = row_runs(fr, rs, rf, mk)
             if n_runs <= ROW_RUNS:
                 runs.count[row] = n_runs
                 copy_into(runs.start[row], 0, rs, 0, n_runs + 1)
@@ -544,7 +557,7 @@ def rasterize(face, shadow, shade, runs, polys, mode, sp, shadow_mode, spoly, ra
     # face and shadow rows are copied out whole
     bufs = RowBuffers(np.empty((nw, W), ft), np.empty((nw, W), ft), np.empty((nw, W), face.dtype),
                       np.empty((nw, W), np.bool_), np.empty((nw, W + 1), np.int64),
-                      np.empty((nw, W), face.dtype))
+                      np.empty((nw, W), face.dtype), np.empty((nw, 8 * ((W + 7) // 8)), np.uint8))
     for t in prange(nw):
         lo[t], hi[t] = _worker_rows(t, nw, face, shadow, shade, runs, polys, mode, sp, shadow_mode,
                                     spoly, rays, K, ft, first, items, sfirst, sitems, bufs)
