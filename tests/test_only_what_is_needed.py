@@ -26,14 +26,12 @@ SHADING_STAGES = {"raster_flat", "raster_gouraud", "raster_exact"}
 SHADOW_STAGES = {"fill_shadow", "shadow_rays"}
 POST_KERNELS = {"to_levels", "resolve"}
 #: The compiled set-up's stages (rasterjit.kernels.setup): faces, shadow outlines, segments.
-SETUP_KERNELS = {"faces_unclipped", "faces_in_view", "project_plain", "pack_faces",
-                 "outlines_unclipped", "outlines_in_view", "setup_segments"}
+SETUP_KERNELS = {"faces_in_view", "project_plain", "pack_faces", "outlines_in_view", "setup_segments"}
 #: The set-up's stage kernels that are not in rasterjit.kernels' namespace, which the probe
 #: reports too: the face and outline stages, the projection with and without clipping, the
 #: shadow hulls' kernels.
-SETUP_STAGES = ("faces_unclipped", "faces_in_view", "screen_bounds", "project_plain",
-                "project_clipped", "pack_faces", "outlines_unclipped", "outlines_in_view",
-                "_hulls_below", "_hulls_general", "_pack_hulls")
+SETUP_STAGES = ("faces_in_view", "screen_bounds", "project_plain", "project_clipped", "pack_faces",
+                "outlines_in_view", "_hulls_below", "_hulls_general", "_pack_hulls")
 #: What a scene compiles only when it needs it: clipping at the near plane or the guard band,
 #: the shadow of a cube reaching the light's height.
 COLD_PATHS = {"project_clipped", "_hulls_general"}
@@ -131,12 +129,11 @@ def test_a_scene_without_light_runs_no_shading_shadow_or_post_kernel(tmp_path):
         assert "draw_lines" not in got and "draw_lines_wu" not in got
         # only the faces' set-up, the visibility pass and at most the frame's arrays
         assert {"faces_in_view", "pack_faces"} <= got, sig
-        assert not got & {"outlines_unclipped", "outlines_in_view", "setup_segments",
-                          "_hulls_below"}, sig
+        assert not got & {"outlines_in_view", "setup_segments", "_hulls_below"}, sig
         # (fitted without the light, the scene is drawn larger: the ground reaches past the
         # guard band and is clipped)
-        assert got <= {"faces_unclipped", "faces_in_view", "screen_bounds", "project_plain",
-                       "project_clipped", "pack_faces", "rasterize", "finish", "ids_of"}, sig
+        assert got <= {"faces_in_view", "screen_bounds", "project_plain", "project_clipped",
+                       "pack_faces", "rasterize", "finish", "ids_of"}, sig
         assert stages == ["raster_ids"]
 
 

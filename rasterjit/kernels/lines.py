@@ -246,7 +246,7 @@ def draw_lines(rgb, x0, y0, x1, y1, colors, workers=WORKERS):
     nb = (H + h - 1) // h
     for t in prange(nw):
         offsets = np.empty(max(H, W), np.uint64)
-        kind_t, seg_t = borrow(kind), borrow(seg)   # no reference counts a segment (see borrow)
+        kind_t, seg_t = borrow((kind, seg))   # no reference counts a segment (see borrow)
         g0, step = _bands_of(t, nb, nw)
         for g in range(g0, nb, step):
             r0, r1 = g * h, min(H, (g + 1) * h)
@@ -299,7 +299,7 @@ def draw_lines_wu(rgb, x0, y0, x1, y1, colors, workers=WORKERS):
     for t in prange(nw):
         jb = np.empty(max(H, W))
         wb = np.empty((max(H, W), 2))
-        kind_t, seg_t = borrow(kind), borrow(seg)
+        kind_t, seg_t = borrow((kind, seg))
         g0, step = _bands_of(t, nb, nw)
         for g in range(g0, nb, step):
             r0, r1 = g * h, min(H, (g + 1) * h)

@@ -27,6 +27,7 @@ def to_levels(face, shade, runs, poly_id, K, i_min, i_max, floor, rgb, ft, worke
     fl = ft(floor)
     gain = (ft(255.0) - fl) / span if span > zero else zero
     flat = _level(ft(255.0) if i_max > 0.0 else fl)
+    graded = span > zero
     out = rgb.reshape(-1)
     nw = max(1, workers)   # each worker has its rows and its row buffers
     rs_t = np.empty((nw, W + 1), np.int64)
@@ -34,28 +35,18 @@ def to_levels(face, shade, runs, poly_id, K, i_min, i_max, floor, rgb, ft, worke
     lv_t = np.empty((nw, 3 * W), np.uint8)   # a row's levels, in cache until copied out
     mk_t = np.empty((nw, 8 * ((W + 7) // 8)), np.uint8)   # row_runs' change marks
     for t in prange(nw):
-        _levels_rows(t, nw, face, shade, runs, poly_id, K, span > zero, fl, gain, lo, flat, out,
-                     rs_t, rf_t, lv_t, mk_t)
-
-
-@njit(cache=CACHE, error_model=ERRORS)
-def _levels_rows(t, nw, face, shade, runs, poly_id, K, graded, fl, gain, lo, flat, out, rs_t,
-                 rf_t, lv_t, mk_t):
-    """Rows t, t + nw, ... of :func:`to_levels`, with worker t's row buffers; its arrays are
-    borrowed (kernels._config.borrow), so the per-row helpers pay no reference counts."""
-    face, shade, poly_id, K, out = borrow(face), borrow(shade), borrow(poly_id), borrow(K), borrow(out)
-    runs = borrow(runs)
-    rs_w, rf_w, lv, mk = borrow(rs_t[t]), borrow(rf_t[t]), borrow(lv_t[t]), borrow(mk_t[t])
-    H, W = face.shape
-    for row in range(t, H, nw):
-        n_runs = runs.count[row]
-        if n_runs > 0:
-            rs, rf = runs.start[row], runs.poly[row]
-        else:
-            rs, rf = rs_w, rf_w
-            n_runs = row_runs(face[row], rs, rf, mk)
-        _levels_row(lv, rs, rf, n_runs, shade[row], poly_id, K, graded, fl, gain, lo, flat)
-        copy_into(out, 3 * W * row, lv, 0, 3 * W)
+        # borrowed (kernels._config.borrow): the per-row helpers pay no reference counts
+        face_, shade_, runs_, poly_id_, K_, out_, rs_w, rf_w, lv, mk = borrow(
+            (face, shade, runs, poly_id, K, out, rs_t[t], rf_t[t], lv_t[t], mk_t[t]))
+        for row in range(t, H, nw):
+            n_runs = runs_.count[row]
+            if n_runs > 0:
+                rs, rf = runs_.start[row], runs_.poly[row]
+            else:
+                rs, rf = rs_w, rf_w
+                n_runs = row_runs(face_[row], rs, rf, mk)
+            _levels_row(lv, rs, rf, n_runs, shade_[row], poly_id_, K_, graded, fl, gain, lo, flat)
+            copy_into(out_, 3 * W * row, lv, 0, 3 * W)
 
 
 @njit(cache=CACHE, error_model=ERRORS)

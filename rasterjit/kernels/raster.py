@@ -44,7 +44,7 @@ from ._config import CACHE, ERRORS, borrow, parallel_kernel
 from .shadowgrid import blocked_in, marches, test_all, under_no_shadow
 
 
-@njit(cache=CACHE, inline="always", error_model=ERRORS)
+@njit(cache=CACHE, error_model=ERRORS)
 def row_span(vx, vy, s, e, yc):
     """Left and right crossings of the row y = yc with the convex polygon s:e.
 
@@ -95,7 +95,7 @@ def col_range(xl, xr, width):
 # SHADOW_POLYGONS, SHADOW_RAYS) of :func:`rasterize`: see rasterjit.constants.
 
 
-@njit(cache=CACHE, inline="always", error_model=ERRORS)
+@njit(cache=CACHE, error_model=ERRORS)
 def span_cols(vx, vy, start, r0, r1, f, row, yc, width):
     """Columns c0:c1 of the row `row` (centre y = yc) whose centres polygon f covers (its row
     range r0[f]:r1[f] and its span on the row, clipped to the screen); (0, 0) if none."""
@@ -482,10 +482,9 @@ def _worker_rows(t, nw, face, shadow, shade, runs, polys, mode, sp, shadow_mode,
     """Rows t, t + nw, ... of :func:`rasterize`; returns their (I_min, I_max).  Every array
     it is handed is borrowed (kernels._config.borrow: the caller holds them), so the
     per-row helpers pay no reference counts."""
-    face, shadow, shade, K = borrow(face), borrow(shadow), borrow(shade), borrow(K)
-    runs, polys, sp, spoly, rays_ = borrow(runs), borrow(polys), borrow(sp), borrow(spoly), borrow(rays)
-    first, items, sfirst, sitems = borrow(first), borrow(items), borrow(sfirst), borrow(sitems)
-    bufs = borrow(bufs)
+    (face, shadow, shade, K, runs, polys, sp, spoly, rays_, first, items, sfirst, sitems,
+     bufs) = borrow((face, shadow, shade, K, runs, polys, sp, spoly, rays, first, items, sfirst,
+                     sitems, bufs))
     vx, vy, start, r0, r1 = polys.vx, polys.vy, polys.start, polys.r0, polys.r1
     plane, poly_id = polys.plane, polys.poly_id
     H, W = face.shape

@@ -391,11 +391,7 @@ def _rows(vy, start, H):
 def setup_outlines(pw: np.ndarray, counts: np.ndarray, groups: np.ndarray, view) -> tuple:
     """The shadow polygons on the ground (world polygons pw[i, :counts[i]], grouped by
     groups) seen through ``view`` (geometry.View), projected and clipped: (vx, vy, start,
-    r0, r1) for the shadow fill; one compiled call (outlines_unclipped) when none needs
-    clipping."""
-    done, packed = outlines_unclipped(pw, counts, view)
-    if done:
-        return packed
+    r0, r1) for the shadow fill."""
     pv = outlines_in_view(pw, counts, view.R, view.t)
     # counts and groups copied: the host's are read-only, and the projection kernels are
     # compiled for the writable arrays setup_faces passes (one build each, not two)
@@ -409,26 +405,9 @@ def setup_outlines(pw: np.ndarray, counts: np.ndarray, groups: np.ndarray, view)
 
 
 @njit(cache=CACHE, error_model=ERRORS)
-def outlines_unclipped(pw, counts, view):
-    """setup_outlines in one call when no outline needs clipping: (True, (vx, vy, start, r0,
-    r1)); (False, nothing) when some does (the host then runs the clipping stages)."""
-    near, D, s, W, H = view.near, view.D, view.scale, view.W, view.H
-    pv = outlines_in_view(pw, counts, view.R, view.t)
-    n = counts.copy()       # writable, as setup_faces's: one build of the projection
-    zmin, uvb, clip = screen_bounds(pv, n, near, D, s, W, H)
-    m = 0 if clip else pv.shape[0]
-    uv, at, start, src = project_plain(pv[:m], n[:m], np.empty((m, pv.shape[1], 0)), D, s, W, H,
-                                       uvb[:m])
-    vx = np.ascontiguousarray(uv[:, 0])
-    vy = np.ascontiguousarray(uv[:, 1])
-    r0, r1 = _rows(vy, start, H)
-    return not clip, (vx, vy, start, r0, r1)
-
-
-@njit(cache=CACHE, error_model=ERRORS)
 def outlines_in_view(pw, counts, R, t):
     """The world polygons pw[i, :counts[i]] in viewer coordinates (setup_outlines)."""
-    pw, counts, R, t = borrow(pw), borrow(counts), borrow(R), borrow(t)
+    pw, counts, R, t = borrow((pw, counts, R, t))
     m, kmax = pw.shape[0], pw.shape[1]
     pv = np.empty((m, kmax, 3))
     for i in range(m):
@@ -451,11 +430,7 @@ def setup_faces(lo: np.ndarray, hi: np.ndarray, K: np.ndarray, ground: np.ndarra
     the polygons (see rasterjit.kernels.raster), the reflectivity of each, the corner
     factors (I, I/z_v times pscale), pscale = the z_v of each polygon's nearest vertex, the
     centre factor and n . (P_s - corner) (exact shading).  Three stages: faces_in_view,
-    project_polygons, pack_faces; in one compiled call (faces_unclipped) when no polygon
-    needs clipping."""
-    done, packed = faces_unclipped(lo, hi, K, ground, Ps, shading, limit, view)
-    if done:
-        return packed
+    project_polygons, pack_faces."""
     pw, nrm, ids, pv, counts, groups, va, centre = faces_in_view(lo, hi, ground, Ps, shading,
                                                                  view.R, view.t, view.eye)
     uv, at, start, src = project_polygons(pv, counts, groups, va, view.near, view.D, view.scale,
@@ -465,31 +440,12 @@ def setup_faces(lo: np.ndarray, hi: np.ndarray, K: np.ndarray, ground: np.ndarra
 
 
 @njit(cache=CACHE, error_model=ERRORS)
-def faces_unclipped(lo, hi, K, ground, Ps, shading, limit, view):
-    """setup_faces in one call for a frame in which no polygon needs clipping (most frames):
-    (True, the packed polygons); (False, nothing) when some polygon does, and the host then
-    runs the stages with the clipping kernel (project_clipped, compiled only then)."""
-    R, t, near, D, s, W, H = view.R, view.t, view.near, view.D, view.scale, view.W, view.H
-    pw, nrm, ids, pv, counts, groups, va, centre = faces_in_view(lo, hi, ground, Ps, shading, R,
-                                                                 t, view.eye)
-    zmin, uvb, clip = screen_bounds(pv, counts, near, D, s, W, H)
-    if clip:
-        pw = pw[:0]
-        uv, at, start, src = project_plain(pv[:0], counts[:0], va[:0], D, s, W, H, uvb[:0])
-    else:
-        uv, at, start, src = project_plain(pv, counts, va, D, s, W, H, uvb)
-    return not clip, pack_faces(uv, at, start, src, pw, nrm, ids, K, Ps, centre, limit, R, t, D,
-                                s, W, H)
-
-
-@njit(cache=CACHE, error_model=ERRORS)
 def faces_in_view(lo, hi, ground, Ps, shading, R, t, eye):
     """setup_faces's first stage: the front faces of the boxes (nearest box first) and the
     ground as world quads pw (m, 4, 3) with their normals nrm and ids, in viewer coordinates
     pv, with counts (all 4), groups (all 0), the corner factors va (m, 4, 1) and the centre
     factors."""
-    lo, hi, ground, Ps, R, t, eye = (borrow(lo), borrow(hi), borrow(ground), borrow(Ps), borrow(R),
-                                     borrow(t), borrow(eye))   # no reference counts per call
+    lo, hi, ground, Ps, R, t, eye = borrow((lo, hi, ground, Ps, R, t, eye))   # no counts per call
     nb = lo.shape[0]
     ng = ground.shape[0]
     # the boxes by distance from the eye to the box (stable: the scene's order on ties)
@@ -559,8 +515,7 @@ def pack_faces(uv, at, start, src, pw, nrm, ids, K, Ps, centre, limit, R, t, D, 
     """setup_faces's last stage: the depth plane of every projected polygon, the edge-on
     ones left out, packed with their diffuse values (see setup_faces)."""
     uv, at, start, src, pw, nrm, ids, K, Ps, centre, R, t = (
-        borrow(uv), borrow(at), borrow(start), borrow(src), borrow(pw), borrow(nrm), borrow(ids),
-        borrow(K), borrow(Ps), borrow(centre), borrow(R), borrow(t))
+        borrow((uv, at, start, src, pw, nrm, ids, K, Ps, centre, R, t)))
     n = len(src)
     # depth planes 1/z_v = A u + B v + C through each face's first corner (T as for a
     # single point when there is one polygon, as the host's matrix product does)
@@ -980,7 +935,7 @@ def fit_extent(lo, hi, extra, R, t, D, near):
     """The largest |x_p| and |y_p| (seed Step 2) of the boxes' vertices and the points extra
     (m, 3) (world, normalised) that lie in front of the near plane; (False, 0, 0) when none
     does.  What the automatic screen scale fits on the screen."""
-    lo, hi, extra, R, t = borrow(lo), borrow(hi), borrow(extra), borrow(R), borrow(t)
+    lo, hi, extra, R, t = borrow((lo, hi, extra, R, t))
     nb = lo.shape[0]
     single = 8 * nb + extra.shape[0] == 1
     found = False
