@@ -483,3 +483,24 @@ def test_row_runs_are_the_rows_stretches_of_one_polygon(W):
         assert n == len(starts)
         assert list(rs[:n + 1]) == starts + [W]
         assert list(rf[:n]) == [fr[c] for c in starts]
+
+
+def test_borrowed_views_are_the_arrays_they_borrow():
+    """kernels._config.borrow: a view of the same memory (writes go through), of the same
+    shape, for an array, None and the arrays inside a (named) tuple."""
+    from numba import njit
+    from rasterjit.kernels._config import borrow
+
+    @njit
+    def write_through(a, rec, nothing):
+        b, (p, q), n = borrow((a, rec, nothing))
+        b[1, 2] = 7.0
+        p[0] = q[-1]
+        return b.shape, n is None, borrow(a).sum()
+
+    a = np.zeros((3, 4))
+    rec = geometry.Segments(np.arange(3.0), np.arange(3.0), np.zeros(1), np.zeros(1),
+                            np.zeros((1, 3), np.uint8))[:2]
+    shape, none, total = write_through(a, rec, None)
+    assert shape == (3, 4) and none and total == 7.0 and a[1, 2] == 7.0
+    assert rec[0][0] == 2.0
