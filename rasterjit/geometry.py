@@ -244,9 +244,9 @@ def _fit_points(scene: Scene, w: World) -> np.ndarray:
     ground only in a scene with nothing else.  Camera-independent: kept on the World for
     the scene's axes and rays."""
     key = (scene.axes, scene.rays)
-    pts = w.fit_points.get(key)
+    pts = w._fits.get(key)
     if pts is None:
-        pts = w.fit_points[key] = _frozen(_fit_points_of(scene, w))
+        pts = w._fits[key] = _frozen(_fit_points_of(scene, w))
     return pts
 
 
@@ -284,7 +284,7 @@ class World:
         K[1:] = np.array([c.reflectivity for c in cubes], dtype=np.float64).reshape(n, 3)
         self.K = _frozen(K)
         self.Ps = None if light is None else _frozen(np.asarray(light.position) / unit)
-        self.fit_points: dict = {}      # _fit_points by (axes, rays)
+        self._fits: dict = {}           # _fit_points by (axes, rays)
         self._in_ft: dict = {}          # in_precision by precision
 
     @functools.cached_property

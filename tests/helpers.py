@@ -1,5 +1,6 @@
 """Shared helpers of the core tests (imported as a module; tests/hw has a conftest of its own)."""
 import dataclasses
+import importlib
 import subprocess
 import sys
 
@@ -32,7 +33,5 @@ def run_cli(*args: str, timeout: float = 300, cwd=None) -> subprocess.CompletedP
 
 
 def no_runs(H: int, index_type) -> "rj.kernels.Runs":
-    """A kernels.Runs with no row's runs kept: to_levels then finds them itself."""
-    from rasterjit.constants import ROW_RUNS
-    return rj.kernels.Runs(np.zeros(H, np.int64), np.empty((H, ROW_RUNS + 1), np.int64),
-                           np.empty((H, ROW_RUNS), index_type))
+    """A kernels.Runs with no row's runs kept (render's own: to_levels then finds them)."""
+    return importlib.import_module("rasterjit.render")._no_runs(H, index_type)
