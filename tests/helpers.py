@@ -35,3 +35,13 @@ def run_cli(*args: str, timeout: float = 300, cwd=None) -> subprocess.CompletedP
 def no_runs(H: int, index_type) -> "rj.kernels.Runs":
     """A kernels.Runs with no row's runs kept (render's own: to_levels then finds them)."""
     return importlib.import_module("rasterjit.render")._no_runs(H, index_type)
+
+
+def python_callable(helper):
+    """A kernel helper's own code (kernels._config.helper: built without a Python wrapper,
+    so only compiled code may call it) compiled again with one, for a test to call; the same
+    source and flags, so the same numbers."""
+    import numba
+    opts = {k: v for k, v in helper.targetoptions.items()
+            if k not in ("nopython", "no_cpython_wrapper", "no_cfunc_wrapper")}
+    return numba.njit(**opts)(helper.py_func)

@@ -9,7 +9,7 @@ import rasterjit as rj
 from rasterjit import geometry
 from bench.flat_fill import fill_flat
 
-from helpers import no_runs, with_scale
+from helpers import no_runs, python_callable, with_scale
 
 
 def _coverage(tris: np.ndarray, H: int, W: int) -> np.ndarray:
@@ -376,14 +376,16 @@ def test_the_set_up_projection_is_the_seeds_bit_for_bit():
     pv = rng.standard_normal((500, 3)) * 10.0 ** rng.uniform(-30, 30, (500, 1))
     pv[:, 2] = np.abs(pv[:, 2]) + 1e-300
     expect = pl.to_screen(pl.perspective(pv, cam.D), cam.W, cam.H, cam.scale)
-    got = np.array([ks.screen(x, y, z, float(cam.D), cam.scale, cam.W, cam.H) for x, y, z in pv])
+    screen = python_callable(ks.screen)
+    got = np.array([screen(x, y, z, float(cam.D), cam.scale, cam.W, cam.H) for x, y, z in pv])
     assert np.array_equal(got, expect)
 
 
 def test_row_bins_hold_each_rows_polygons_in_drawing_order():
     """kernels.raster.bin_rows: row r's bin is every polygon f whose row range r0[f]:r1[f]
     (clipped to the screen) holds r, in increasing f (the depth test's tie rule)."""
-    from rasterjit.kernels.raster import bin_rows
+    from rasterjit.kernels import raster
+    bin_rows = python_callable(raster.bin_rows)
     rng = np.random.default_rng(5)
     H = 37
     for n in (0, 1, 5, 300):
@@ -422,7 +424,9 @@ def test_binned_depth_test_equals_every_polygon_on_every_row():
     """The binned depth test (each row visits its bin) gives the face buffer of the simple
     one that tries every polygon on every row (written here with the kernels' own span and
     depth functions), on many small overlapping quads, some at exactly equal depth."""
-    from rasterjit.kernels.raster import depth_row, span_cols
+    from rasterjit.kernels.raster import depth_row
+    from rasterjit.kernels import raster
+    span_cols = python_callable(raster.span_cols)
     rng = np.random.default_rng(11)
     H, W = 29, 43
     n = 200
@@ -467,7 +471,8 @@ def test_at_equal_depth_the_earlier_polygon_wins():
 def test_row_runs_are_the_rows_stretches_of_one_polygon(W):
     """row_runs (change marks read eight columns at a time) against a plain scan: runs of
     every length, changes on and beside the 8-column word boundaries, a row of one run."""
-    from rasterjit.kernels.raster import row_runs
+    from rasterjit.kernels import raster
+    row_runs = python_callable(raster.row_runs)
     rng = np.random.default_rng(W)
     for trial in range(60):
         if trial == 0:
@@ -504,3 +509,29 @@ def test_borrowed_views_are_the_arrays_they_borrow():
     shape, none, total = write_through(a, rec, None)
     assert shape == (3, 4) and none and total == 7.0 and a[1, 2] == 7.0
     assert rec[0][0] == 2.0
+
+
+def test_a_helper_called_from_python_raises_and_its_callable_build_computes():
+    """kernels._config.helper: built without a Python wrapper, a helper refuses a call from
+    Python with TypeError (the wrapper it would jump into was never built) instead of
+    crashing, and works from compiled code; its own code called through
+    helpers.python_callable gives what the compiled caller gets."""
+    from numba import njit
+    from rasterjit.kernels import raster
+    from rasterjit.kernels._config import HelperDispatcher
+
+    assert isinstance(raster.row_runs, HelperDispatcher)
+    fr = np.array([-1, -1, 2, 2, 2, 0], np.int16)
+    rs, rf, mask = np.empty(7, np.int64), np.empty(6, np.int16), np.empty(8, np.uint8)
+    with pytest.raises(TypeError, match="row_runs is a helper"):
+        raster.row_runs(fr, rs, rf, mask)
+
+    @njit
+    def from_compiled_code(fr, rs, rf, mask):
+        return raster.row_runs(fr, rs, rf, mask)
+
+    assert from_compiled_code(fr, rs, rf, mask) == 3
+    assert list(rs[:4]) == [0, 2, 5, 6] and list(rf[:3]) == [-1, 2, 0]
+    rs2, rf2 = np.empty(7, np.int64), np.empty(6, np.int16)
+    assert python_callable(raster.row_runs)(fr, rs2, rf2, mask) == 3
+    assert np.array_equal(rs2[:4], rs[:4]) and np.array_equal(rf2[:3], rf[:3])

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
+from helpers import python_callable
 from setup_reference import reference
 from test_extremes import SCENES, any_scene, scene
 
@@ -23,6 +24,7 @@ SHADINGS = ("flat", "bilinear", "perspective", "exact")
 
 def test_the_transform_by_T_is_numpys_bit_for_bit():
     """kernels.setup.viewer rounds as pipeline.to_viewer does, for blocks and single points."""
+    viewer, viewer_point = python_callable(ks.viewer), python_callable(ks.viewer_point)
     rng = np.random.default_rng(7)
     for eye in [(200.0, 200.0, 200.0), (-3.0, 170.0, 0.5), (0.0, 0.0, 9.0), (1e6, -2e5, 3e4)]:
         T = pl.world_to_viewer(eye)
@@ -30,7 +32,8 @@ def test_the_transform_by_T_is_numpys_bit_for_bit():
         for n in (1, 2, 3, 4, 9, 500):
             p = rng.standard_normal((n, 3)) * 10.0 ** rng.uniform(-3, 3, (n, 1))
             expect = pl.to_viewer(T, p)
-            got = np.array([(ks.viewer_point if n == 1 else ks.viewer)(R, t, x, y, z) for x, y, z in p])
+            fn = viewer_point if n == 1 else viewer
+            got = np.array([fn(R, t, x, y, z) for x, y, z in p])
             assert np.array_equal(got, expect), (eye, n)
 
 

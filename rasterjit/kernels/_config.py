@@ -8,6 +8,7 @@ import types
 from numba import njit
 from numba import types as nbtypes
 from numba.core import cgutils, config
+from numba.core.registry import CPUDispatcher
 from numba.extending import intrinsic
 
 BOUNDSCHECK = bool(config.BOUNDSCHECK)
@@ -26,6 +27,33 @@ WORKERS = 64
 #: hands the kernels no zero divisor, and Python's model tests every divisor for zero, a
 #: branch that keeps the pixel loops from being vectorised.
 ERRORS = "numpy"
+
+
+class HelperDispatcher(CPUDispatcher):
+    """The dispatcher of a :func:`helper`: it has no Python wrapper to call, so a call from
+    Python is refused (it would jump into a wrapper that was never built)."""
+
+    def __call__(self, *args, **kwargs):
+        raise TypeError(f"{self.py_func.__module__}.{self.py_func.__qualname__} is a helper of "
+                        f"the compiled kernels, built to be called from compiled code only")
+
+
+def helper(**flags):
+    """``njit(cache=CACHE, error_model=ERRORS, **flags)`` for a function that only compiled
+    functions call (the kernels' per-row and per-primitive helpers).  Numba builds every
+    compiled function with wrappers through which Python and C may call it, unboxing each
+    argument; a helper's are never called, yet they were compiled, optimised and turned to
+    machine code, the more so for helpers taking records of arrays: ~1.5 s of the ~14 s a
+    first frame compiles.  Built without them, a helper is called from compiled code as
+    before, and a call from Python raises TypeError (:class:`HelperDispatcher`).  Tests
+    call a helper's own code through a build with wrappers (tests.helpers.python_callable)."""
+    def wrap(fn):
+        disp = njit(cache=CACHE, error_model=ERRORS, no_cpython_wrapper=True,
+                    no_cfunc_wrapper=True, **flags)(fn)
+        if isinstance(disp, CPUDispatcher):   # not under NUMBA_DISABLE_JIT
+            disp.__class__ = HelperDispatcher
+        return disp
+    return wrap
 
 
 def parallel_kernel(**flags):

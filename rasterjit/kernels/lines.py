@@ -32,7 +32,7 @@ import numpy as np
 from numba import njit, prange
 from numba import uint64 as U
 
-from ._config import CACHE, ERRORS, WORKERS, borrow, parallel_kernel
+from ._config import CACHE, ERRORS, WORKERS, borrow, helper, parallel_kernel
 
 
 @njit(cache=CACHE, inline="always")
@@ -137,7 +137,7 @@ BRESENHAM = (0.5, 0.0)
 WU = (0.0, 1.0)
 
 
-@njit(cache=CACHE, error_model=ERRORS)
+@helper()
 def _prepare_all(rgb, x0, y0, x1, y1, off, reach):
     """:func:`_prepare` of every segment, its range lo..hi cut to exactly the major-axis
     pixels that draw on the screen (minor pixel floor(b + off), or for Wu (reach 1) that
@@ -199,7 +199,7 @@ def _bands_of(t, n_bands, workers):
     return (g, n_bands) if g < n_bands and g * workers // n_bands == t else (n_bands, 1)
 
 
-@njit(cache=CACHE, error_model=ERRORS)
+@helper()
 def _band_window(kind, seg, i, r0, r1, off, reach):
     """Segment i (see :func:`_prepare_all`) in the band of rows r0..r1 - 1: (a0, b0, a1, m,
     x_major, k0, k1), the run k0..k1 of its major-axis pixels that draw in the band

@@ -8,7 +8,7 @@ import numpy as np
 from numba import njit, prange
 from numba import uint64 as U
 
-from ._config import CACHE, ERRORS, WORKERS, borrow, parallel_kernel
+from ._config import CACHE, ERRORS, WORKERS, borrow, helper, parallel_kernel
 from .raster import copy_into, depth_row, row_runs
 
 
@@ -49,7 +49,7 @@ def to_levels(face, shade, runs, poly_id, K, i_min, i_max, floor, rgb, ft, worke
             copy_into(out_, 3 * W * row, lv, 0, 3 * W)
 
 
-@njit(cache=CACHE, error_model=ERRORS)
+@helper()
 def _levels_row(lv, rs, rf, n_runs, shr, poly_id, K, graded, fl, gain, lo, flat):
     """One row's levels into lv (3 bytes a pixel), run by run: black on background, flat
     where the frame is uniform (not graded), else fl + gain (K_c shade - lo) rounded."""
@@ -66,7 +66,7 @@ def _levels_row(lv, rs, rf, n_runs, shr, poly_id, K, graded, fl, gain, lo, flat)
             lv[3 * c0:3 * c1] = flat
 
 
-@njit(cache=CACHE, error_model=ERRORS)
+@helper()
 def _levels_run(lv, shr, c0, c1, k0, k1, k2, fl, gain, lo):
     """The levels of columns c0:c1 of a row (one polygon, reflectivity (k0, k1, k2)) into the
     row buffer lv (3 bytes a pixel).  A grey surface (k0 = k1 = k2) has one level a pixel for
@@ -97,7 +97,7 @@ def _levels_run(lv, shr, c0, c1, k0, k1, k2, fl, gain, lo):
             lv[o + U(2)] = _level(fl + gain * (k2 * g - lo))
 
 
-@njit(cache=CACHE, error_model=ERRORS)
+@helper()
 def _one_primary(lv, shr, c0, c1, k, p, dark, fl, gain, lo):
     """Levels of a run whose reflectivity is k in primary p and 0 in the others (at `dark`)."""
     lv[3 * c0:3 * c1] = dark

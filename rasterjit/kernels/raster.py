@@ -40,11 +40,11 @@ from numba.cpython.unsafe.numbers import trailing_zeros
 
 from ..constants import (BILINEAR, EXACT, FLAT, I_LIMIT, IDS, NO_SHADOWS, PERSPECTIVE,  # noqa: F401
                          ROW_RUNS, SHADOW_POLYGONS, SHADOW_RAYS)
-from ._config import CACHE, ERRORS, borrow, parallel_kernel
+from ._config import CACHE, ERRORS, borrow, helper, parallel_kernel
 from .shadowgrid import blocked_in, marches, test_all, under_no_shadow
 
 
-@njit(cache=CACHE, error_model=ERRORS)
+@helper()
 def row_span(vx, vy, s, e, yc):
     """Left and right crossings of the row y = yc with the convex polygon s:e.
 
@@ -95,7 +95,7 @@ def col_range(xl, xr, width):
 # SHADOW_POLYGONS, SHADOW_RAYS) of :func:`rasterize`: see rasterjit.constants.
 
 
-@njit(cache=CACHE, error_model=ERRORS)
+@helper()
 def span_cols(vx, vy, start, r0, r1, f, row, yc, width):
     """Columns c0:c1 of the row `row` (centre y = yc) whose centres polygon f covers (its row
     range r0[f]:r1[f] and its span on the row, clipped to the screen); (0, 0) if none."""
@@ -115,7 +115,7 @@ def depth_row(plane, f, yc):
     return plane[f, 0], plane[f, 1] * yc + plane[f, 2]
 
 
-@njit(cache=CACHE, error_model=ERRORS)
+@helper()
 def row_runs(fr, rs, rf, mask):
     """The row's runs of one polygon (``fr``: the visible polygon of every column, -1
     background): run k covers columns rs[k]:rs[k + 1] and shows polygon rf[k].  Returns the
@@ -149,7 +149,7 @@ def row_runs(fr, rs, rf, mask):
     return n
 
 
-@njit(cache=CACHE, error_model=ERRORS)
+@helper()
 def shade_row(mode, rs, rf, n_runs, out, yc, vx, vy, start, plane, vI, pscale, value, n_dot_r, sp,
               ft):
     """The diffuse factor ``shade`` = cos(phi)/|r|^2 (seed eq. 3 without K) of every pixel of
@@ -222,7 +222,7 @@ def shade_row(mode, rs, rf, n_runs, out, yc, vx, vy, start, plane, vI, pscale, v
                 out[c] = (l0 + t * d0) * s
 
 
-@njit(cache=CACHE, error_model=ERRORS)
+@helper()
 def bin_rows(r0, r1, H):
     """The polygons of every row, binned (the set-up/rasterize split of llvmpipe's binning, by
     rows): row ``row`` may be covered by polygons ``items[first[row]:first[row + 1]]``, the
@@ -250,7 +250,7 @@ def bin_rows(r0, r1, H):
     return first, items
 
 
-@njit(cache=CACHE, error_model=ERRORS)
+@helper()
 def _nearest_polygons(fr, izr, row, yc, vx, vy, start, r0, r1, plane, first, items, ft):
     """The depth test of one row: fr[col] = the polygon nearest the eye at the pixel centre
     (largest 1/z_v; the first one drawn on a tie), -1 where none; izr its 1/z_v (0: none).
@@ -273,7 +273,7 @@ def _nearest_polygons(fr, izr, row, yc, vx, vy, start, r0, r1, plane, first, ite
                 fr[col] = f
 
 
-@njit(cache=CACHE, error_model=ERRORS)
+@helper()
 def _shadow_polygons_row(rs, rf, n_runs, shr, sr, row, yc, poly_id, spoly, first, items):
     """Shadow polygons on the ground: visible ground pixels (polygon id 0) of the row inside
     one receive no direct light (shade 0) and are marked in the shadow mask; the row visits
@@ -301,7 +301,7 @@ def _shadow_polygons_row(rs, rf, n_runs, shr, sr, row, yc, poly_id, spoly, first
                     shr[col] = 0.0
 
 
-@njit(cache=CACHE, error_model=ERRORS)
+@helper()
 def _shadow_rays_row(fr, izr, shr, sr, yc, poly_id, K, sp, rays, ft):
     """Exact shadows: a shadow ray from the surface point under every lit pixel of the row
     (K_c shade > 0 in some channel) to the light; a pixel whose ray passes through any cube's
@@ -369,7 +369,7 @@ def _shadow_rays_row(fr, izr, shr, sr, yc, poly_id, K, sp, rays, ft):
                 shr[col] = zero
 
 
-@njit(cache=CACHE, error_model=ERRORS)
+@helper()
 def _min_max(x, c0, c1):
     """(min, max) of x[c0:c1] (c0 < c1, no NaN), with four independent pairs of running
     extremes: one pair waits on its compare every element, four keep the pipeline full."""
@@ -395,7 +395,7 @@ def _min_max(x, c0, c1):
     return min(min(a0, a1), min(a2, a3)), max(max(b0, b1), max(b2, b3))
 
 
-@njit(cache=CACHE, error_model=ERRORS)
+@helper()
 def _row_range(rs, rf, n_runs, shr, poly_id, K, a, b):
     """(a, b) widened to the smallest and largest I_c = K[id, c] shade of the row's surface
     pixels.  A run of one polygon has one K, and K_c >= 0 (validated), so the products'
@@ -437,7 +437,7 @@ def copy_into(dst, d0, src, s0, n):
         dst[d + i] = src[s + i]
 
 
-@njit(cache=CACHE, error_model=ERRORS)
+@helper()
 def _store_surface(out, shr, rs, rf, n_runs):
     """Copy the surface runs of a row buffer out (background runs are never read back),
     each stretch of neighbouring surface runs in one copy."""
@@ -476,7 +476,7 @@ class RowBuffers(NamedTuple):
     mk: np.ndarray
 
 
-@njit(cache=CACHE, error_model=ERRORS)
+@helper()
 def _worker_rows(t, nw, face, shadow, shade, runs, polys, mode, sp, shadow_mode, spoly, rays, K,
                  ft, first, items, sfirst, sitems, bufs):
     """Rows t, t + nw, ... of :func:`rasterize`; returns their (I_min, I_max).  Every array

@@ -27,7 +27,7 @@ from numba.core import cgutils
 from numba.extending import intrinsic
 
 from ..constants import BOX_CORNERS, FACE_CORNERS, FACE_NORMALS, GUARD_BAND, I_LIMIT
-from ._config import CACHE, ERRORS, borrow
+from ._config import CACHE, ERRORS, borrow, helper
 
 
 @intrinsic
@@ -42,7 +42,7 @@ def fma(typingctx, a, b, c):
     return sig, codegen
 
 
-@njit(cache=CACHE, error_model=ERRORS)
+@helper()
 def rotate(R, x, y, z):
     """R p, rounded as NumPy's ``p @ R.T`` rounds a block of points."""
     return (fma(z, R[0, 2], fma(y, R[0, 1], fma(x, R[0, 0], 0.0))),
@@ -50,7 +50,7 @@ def rotate(R, x, y, z):
             fma(z, R[2, 2], fma(y, R[2, 1], fma(x, R[2, 0], 0.0))))
 
 
-@njit(cache=CACHE, error_model=ERRORS)
+@helper()
 def rotate_point(R, x, y, z):
     """R p, rounded as NumPy's ``p @ R.T`` rounds one point (a matrix-vector product)."""
     return (fma(z, R[0, 2], fma(x, R[0, 0], fma(y, R[0, 1], 0.0))),
@@ -61,7 +61,7 @@ def rotate_point(R, x, y, z):
 # The block and the single-point rounding are two functions rather than one with a flag:
 # a flag given as a constant would compile a specialisation of its own for each value.
 
-@njit(cache=CACHE, error_model=ERRORS)
+@helper()
 def viewer(R, t, x, y, z):
     """World (normalised) -> viewer coordinates, R p + t (seed eq. 1-b; R, t: T's rotation
     and translation), rounded as NumPy's ``p @ R.T + t`` for a block of points (rotate)."""
@@ -69,21 +69,21 @@ def viewer(R, t, x, y, z):
     return a + t[0], b + t[1], c + t[2]
 
 
-@njit(cache=CACHE, error_model=ERRORS)
+@helper()
 def viewer_point(R, t, x, y, z):
     """:func:`viewer` rounded as NumPy's ``p @ R.T + t`` for one point (rotate_point)."""
     a, b, c = rotate_point(R, x, y, z)
     return a + t[0], b + t[1], c + t[2]
 
 
-@njit(cache=CACHE, error_model=ERRORS)
+@helper()
 def screen(x, y, z, D, s, W, H):
     """Viewer (z_v > 0) -> pixel (u, v): x_p = D x_v / z_v (seed Step 2), u = W/2 + s x_p,
     v = H/2 - s y_p.  A point at z_v ~ 1e-310 goes to +-inf (the line kernels skip it)."""
     return (D * x / z) * s + W / 2.0, (D * y / z) * (-s) + H / 2.0
 
 
-@njit(cache=CACHE, error_model=ERRORS)
+@helper()
 def diffuse_factor(px, py, pz, nx, ny, nz, Ps):
     """cos(phi)/|r|^2 with r = P_s - P (seed eq. 3, K = 1), Lambert-clamped and capped at
     I_LIMIT, with pipeline.diffuse's roundings (r scaled by its largest component)."""
@@ -100,7 +100,7 @@ def diffuse_factor(px, py, pz, nx, ny, nz, Ps):
     return min(g, I_LIMIT)
 
 
-@njit(cache=CACHE, error_model=ERRORS)
+@helper()
 def stable_order(key):
     """The indices that sort key (1-D, no NaN) ascending, equal keys in index order: what
     ``np.argsort(key, kind="stable")`` gives, by a bottom-up merge sort (Numba's own
@@ -129,7 +129,7 @@ def stable_order(key):
     return a
 
 
-@njit(cache=CACHE, error_model=ERRORS)
+@helper()
 def _clip_step(P, A, n, d, Q, B, new):
     """One Sutherland-Hodgman step: the part of the convex polygon P[:n] (attributes A[:n])
     where d >= 0 into Q, B; new marks the crossings.  A crossing is computed from its edge's
@@ -163,12 +163,12 @@ def _clip_step(P, A, n, d, Q, B, new):
     return m
 
 
-@njit(cache=CACHE, error_model=ERRORS)
+@helper()
 def _meets_screen(u0, v0, u1, v1, W, H):
     return u1 > 0 and u0 < W and v1 > 0 and v0 < H
 
 
-@njit(cache=CACHE, error_model=ERRORS)
+@helper()
 def _bounds(uv, n):
     u0 = u1 = uv[0, 0]
     v0 = v1 = uv[0, 1]
@@ -644,7 +644,7 @@ def setup_segments(axes, axis_end, axis_colors, ray_a, ray_b, ray_color, Ps, mar
     return x0[:m], y0[:m], x1[:m], y1[:m], col[:m]
 
 
-@njit(cache=CACHE, error_model=ERRORS)
+@helper()
 def _pairs():
     """The 28 pairs (i, j), i < j, of a box's 8 vertices, in numpy.triu_indices order."""
     I = np.empty(28, np.int64)
@@ -657,7 +657,7 @@ def _pairs():
     return I, J
 
 
-@njit(cache=CACHE, error_model=ERRORS)
+@helper()
 def _cone_facets(v, I, J, nrm, facet, sign):
     """The facets of the convex cone spanned by v (8, 3) (pipeline.cone_facets): nrm (28, 3)
     the pairs' cross products; facet[p] whether pair p spans one, sign[p] its inward side
@@ -688,7 +688,7 @@ def _cone_facets(v, I, J, nrm, facet, sign):
             facet[p], sign[p] = True, -1
 
 
-@njit(cache=CACHE, error_model=ERRORS)
+@helper()
 def _general_shadow(lo, hi, Ps, square, out):
     """pipeline.ground_shadow_polygon for a box with a vertex level with or above the light:
     the ground square clipped by the half-planes of the light's cone of directions that

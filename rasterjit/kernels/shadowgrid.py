@@ -35,7 +35,7 @@ import math
 import numpy as np
 from numba import njit
 
-from ._config import CACHE, ERRORS
+from ._config import CACHE, ERRORS, helper
 
 #: Boxes are grown by this fraction of the scene's box extent (and at least PAD_MIN, in
 #: normalised units) before they are put in cells: the margin that absorbs rounding.
@@ -114,7 +114,7 @@ def empty() -> tuple:
     return parts
 
 
-@njit(cache=CACHE, error_model=ERRORS)
+@helper()
 def _cell_range(a, b, o, inv, n):
     """Cells i0..i1 (inclusive, clamped to 0..n-1) that the interval [a, b] meets."""
     i0 = int(math.floor((a - o) * inv))
@@ -122,7 +122,7 @@ def _cell_range(a, b, o, inv, n):
     return min(max(i0, 0), n - 1), min(max(i1, 0), n - 1)
 
 
-@njit(cache=CACHE, error_model=ERRORS)
+@helper()
 def _resolution(ext, dims, target):
     """Cells per axis for extents ext (len(dims)), about `target` cells of similar shape."""
     d = len(ext)
@@ -134,7 +134,7 @@ def _resolution(ext, dims, target):
         dims[a] = min(max(int(ext[a] * k + 0.5), 1), MAX_RES)
 
 
-@njit(cache=CACHE, error_model=ERRORS)
+@helper()
 def _csr(rng, nx, ny, nz):
     """Cell lists (cells, items) of boxes covering the cell ranges rng (n, 6): counted, then
     filled, each cell's boxes in increasing order."""
@@ -206,7 +206,7 @@ def build(lo, hi, light, has_light, square, has_ground):
     return geo, dims, cells, items, gcells, gitems
 
 
-@njit(cache=CACHE, error_model=ERRORS)
+@helper()
 def _ground_map(lo, hi, light, has_light, square, has_ground, pad, geo, dims):
     """The ground map of :func:`build` (see the module docstring): off without a light
     above every grown box or without a ground."""
