@@ -1,4 +1,5 @@
-"""Start-up of a rendering command: Numba's registries loaded without importing scipy.linalg.
+"""Start-up of a rendering command: Numba's registries loaded without importing scipy.linalg,
+and Numba's compile-time messages left uncoloured.
 
 The first kernel a process loads from Numba's cache makes Numba load its lowering
 registries (``numba.core.cpu.CPUContext.load_additional_registries``, called by
@@ -17,6 +18,7 @@ command line's own processes only: a program that imports rasterjit as a library
 Numba's behaviour as it is (its own Numba code may use ``np.correlate``)."""
 from __future__ import annotations
 
+import os
 import sys
 
 #: The module whose import the BLAS probe makes (its package is what costs the time).
@@ -39,4 +41,16 @@ def load_numba_registries_without_scipy_linalg() -> bool:
     finally:
         if sys.modules.get(_PROBED, 0) is None:
             del sys.modules[_PROBED]
+    return True
+
+
+def plain_numba_messages() -> bool:
+    """Have Numba write its messages without terminal colours, for a command's process, before
+    Numba is imported; True if it was set here.  Where colorama is installed, Numba colours
+    the message of every candidate implementation it rejects while typing a kernel, and a
+    first frame compiled from an empty cache types thousands of them (~0.3 s of the
+    compile).  A variable the user set stays as it is."""
+    if "numba" in sys.modules or "NUMBA_DISABLE_ERROR_MESSAGE_HIGHLIGHTING" in os.environ:
+        return False
+    os.environ["NUMBA_DISABLE_ERROR_MESSAGE_HIGHLIGHTING"] = "1"
     return True

@@ -239,6 +239,8 @@ def _register_optional(sub) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from ._startup import plain_numba_messages
+    plain_numba_messages()   # before any command imports Numba: see _startup
     parser = build_parser()
     args = parser.parse_args(argv)
     try:

@@ -74,3 +74,22 @@ from rasterjit import _startup
 print(_startup.load_numba_registries_without_scipy_linalg(), sys.modules["scipy.linalg"] is scipy.linalg)
 """
     assert _run(code, tmp_path)[-2:] == ["False", "True"]
+
+
+def test_commands_have_numba_write_plain_messages_unless_the_user_chose(tmp_path, monkeypatch):
+    """The command line sets NUMBA_DISABLE_ERROR_MESSAGE_HIGHLIGHTING before Numba is
+    imported (so Numba colours no rejected candidate while compiling), not when the user
+    set it, and a library import of rasterjit leaves Numba's colours alone."""
+    code = """
+import os, sys
+from rasterjit.cli import main
+assert main(["demo", "-o", "demo.png"]) == 0
+print(repr(os.environ.get("NUMBA_DISABLE_ERROR_MESSAGE_HIGHLIGHTING")))
+"""
+    monkeypatch.delenv("NUMBA_DISABLE_ERROR_MESSAGE_HIGHLIGHTING", raising=False)
+    assert _run(code, tmp_path)[-1] == "'1'"
+    assert _run("import os, rasterjit; rasterjit.render(rasterjit.demo_scene());"
+                "print(repr(os.environ.get('NUMBA_DISABLE_ERROR_MESSAGE_HIGHLIGHTING')))",
+                tmp_path)[-1] == "None"
+    monkeypatch.setenv("NUMBA_DISABLE_ERROR_MESSAGE_HIGHLIGHTING", "")   # the user's: colours
+    assert _run(code, tmp_path)[-1] == "''"
