@@ -181,7 +181,7 @@ def _float_arrays(p: _Pass, K: np.ndarray, unit: float) -> tuple[np.ndarray, np.
     depth = buffers.empty((H, W), np.float64)
     _kernel(kernels.finish, p.threads)(p.face, p.shade, p.plane, p.poly_id,
                                        p.mode != kernels.IDS, K, 1.0 / unit ** 2, unit, intensity,
-                                       depth, K.dtype.type, _workers(p.threads))
+                                       depth, _workers(p.threads))
     return intensity, depth
 
 
@@ -221,7 +221,7 @@ def _rasterize(g: geometry.FramePlan, threads: int, stages: list[str]) -> _Pass:
     shade = buffers.empty((H, W), g.ft)
     runs = _no_runs(H, face.dtype)
     lo, hi = _kernel(kernels.rasterize, threads)(face, shadow, shade, runs, f, g.mode, g.shading,
-                                                 g.shadow_mode, g.shadows, g.rays(), g.K, g.ft,
+                                                 g.shadow_mode, g.shadows, g.rays(), g.K,
                                                  _workers(threads))
     stages.append(_STAGE[g.mode])
     if g.shadow_mode != kernels.NO_SHADOWS:
@@ -248,6 +248,6 @@ def _post(scene: Scene, g: geometry.FramePlan, p: _Pass, rgb: np.ndarray, thread
         rgb.fill(0)
         return (math.nan, math.nan)
     _kernel(kernels.to_levels, threads)(p.face, p.shade, p.runs, p.poly_id, g.K, lo, hi,
-                                        float(scene.screen.floor), rgb, g.ft, _workers(threads))
+                                        float(scene.screen.floor), rgb, _workers(threads))
     stages.append("post")
     return (lo / g.unit ** 2, hi / g.unit ** 2)

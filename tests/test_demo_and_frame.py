@@ -147,7 +147,7 @@ def _uniform_levels(value: float, ft) -> np.ndarray:
     face = np.zeros((4, 5), dtype=np.int32)
     rgb = np.zeros((4, 5, 3), dtype=np.uint8)
     to_levels(face, np.full((4, 5), value, ft), no_runs(4, face.dtype), np.array([0]), np.ones((1, 3), ft),
-              value, value, 20.0, rgb, ft, 2)
+              value, value, 20.0, rgb, 2)
     return rgb
 
 
@@ -199,7 +199,7 @@ def test_levels_follow_the_seed_formula_for_every_reflectivity(K, ft):
     Kf = np.array([K, (0.3, 0.2, 0.1)], ft)
     lo, hi = 0.0, 3.1e-5
     rgb = np.full((H, W, 3), 7, np.uint8)
-    to_levels(face, shade, no_runs(H, face.dtype), np.array([0]), Kf, lo, hi, 20.0, rgb, ft, 4)
+    to_levels(face, shade, no_runs(H, face.dtype), np.array([0]), Kf, lo, hi, 20.0, rgb, 4)
     gain = (ft(255.0) - ft(20.0)) / (ft(hi) - ft(lo))
     expect = np.floor(ft(20.0) + gain * (Kf[0][None, None, :] * shade[..., None] - ft(lo)) + ft(0.5))
     expect = np.clip(expect, 0, 255).astype(np.uint8)

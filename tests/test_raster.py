@@ -415,8 +415,7 @@ def _ids_pass(polys: geometry.Polygons, H: int, W: int) -> np.ndarray:
     g = geometry.build(rj.demo_scene())
     face = np.empty((H, W), np.int16)
     kernels.rasterize.serial(face, np.empty((H, W), np.bool_), np.empty((H, W)), no_runs(H, face.dtype),
-                             polys, kernels.IDS, g.shading, kernels.NO_SHADOWS, g.shadows, None, g.K,
-                             np.float64, 1)
+                             polys, kernels.IDS, g.shading, kernels.NO_SHADOWS, g.shadows, None, g.K, 1)
     return face
 
 

@@ -38,8 +38,7 @@ def test_resolve_ids_and_finish_give_the_same_arrays_for_any_worker_count():
             kernels.ids_of(face, poly_id, ids, workers)
             inten = np.empty((H, W, 3))
             depth = np.empty((H, W))
-            kernels.finish(face, shade, plane, poly_id, True, K, 1.0, 1.0, inten, depth,
-                           np.float64, workers)
+            kernels.finish(face, shade, plane, poly_id, True, K, 1.0, 1.0, inten, depth, workers)
             out.setdefault("rgb", []).append(rgb)
             out.setdefault("ids", []).append(ids)
             out.setdefault("intensity", []).append(inten)

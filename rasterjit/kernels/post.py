@@ -13,14 +13,15 @@ from .raster import copy_into, depth_row, row_runs
 
 
 @parallel_kernel(error_model=ERRORS)
-def to_levels(face, shade, runs, poly_id, K, i_min, i_max, floor, rgb, ft, workers):
+def to_levels(face, shade, runs, poly_id, K, i_min, i_max, floor, rgb, workers):
     """L = floor + (255 - floor)(I - I_min)/(I_max - I_min), rounded, with I_c = K[id, c] shade
-    on surface pixels, in precision ft; background pixels (face < 0) black.  ``face``,
+    on surface pixels, in the precision of shade and K; background pixels (face < 0) black.  ``face``,
     ``shade`` and ``runs`` are rasterize's: the visible polygon and the diffuse factor (0 in
     shadow) of every pixel, and the rows' runs (raster.Runs; a row without them kept is
     walked again).  A uniform frame (I_max = I_min) is at 255 when lit and at the floor when
     dark.  Worker t of ``workers`` (one a thread) does rows t, t + workers, ...."""
     H, W = face.shape
+    ft = shade.dtype.type   # not an argument: a type passed from Python costs ~4 us a call
     zero = ft(0.0)
     lo = ft(i_min)
     span = ft(i_max) - lo
@@ -135,14 +136,15 @@ def resolve(samples, n, rgb, workers=WORKERS):
 
 
 @parallel_kernel(error_model=ERRORS)
-def finish(face, shade, plane, poly_id, lit, K, inv_unit2, unit, out_intensity, out_depth, ft,
+def finish(face, shade, plane, poly_id, lit, K, inv_unit2, unit, out_intensity, out_depth,
            workers=WORKERS):
     """The Frame's float arrays from a pass's buffers, in one pass: the raw diffuse value
-    I_c = K[id, c] shade (in ft) / unit^2 in float64 world units (0 on surfaces without a
+    I_c = K[id, c] shade (in the pass's precision ft, the planes') / unit^2 in float64 world units (0 on surfaces without a
     light, NaN on background) and the depth z_v = unit / (1/z_v), 1/z_v from the visible
     polygon's plane as rasterize computed it (inf on background).  Worker t of ``workers``
     does rows t, t + workers, ...."""
     H, W = face.shape
+    ft = plane.dtype.type
     half = ft(0.5)
     nw = max(1, workers)
     for t in prange(nw):

@@ -519,7 +519,7 @@ def _worker_rows(t, nw, face, shadow, shade, runs, polys, mode, sp, shadow_mode,
 
 
 @parallel_kernel(error_model=ERRORS)
-def rasterize(face, shadow, shade, runs, polys, mode, sp, shadow_mode, spoly, rays, K, ft, workers):
+def rasterize(face, shadow, shade, runs, polys, mode, sp, shadow_mode, spoly, rays, K, workers):
     """Visibility, diffuse shading, shadows and the frame's intensity range in one pass over
     the rows (each row's depth and shade stay in a row buffer, in cache, and never go to
     memory).
@@ -538,10 +538,12 @@ def rasterize(face, shadow, shade, runs, polys, mode, sp, shadow_mode, spoly, ra
     then prunes the shadow rays' branch before typing it: the shadow rays are compiled
     only into the build for frames that cast them (~40 % of the kernel's compile time).
     Returns (I_min, I_max) of I_c = K[id, c] shade over every channel of every surface pixel
-    (``K`` the reflectivity by id; products in precision ft); (inf, -inf) in mode IDS or
+    (``K`` the reflectivity by id; products in shade's precision ft, the polygons' and
+    K's too); (inf, -inf) in mode IDS or
     when no surface covers a pixel centre.  Worker t of ``workers`` (one a thread) does rows
     t, t + workers, ..., so threads share the sky and the ground alike."""
     H, W = face.shape
+    ft = shade.dtype.type   # the precision: a type passed from Python costs ~4 us a call
     nw = max(1, workers)
     lo = np.empty(nw)   # filled by every worker
     hi = np.empty(nw)
