@@ -93,19 +93,9 @@ class Grid(NamedTuple):
     gitems: np.ndarray      # int64 box indices whose shadow covers a ground-map cell
 
 
-class Rays(NamedTuple):
-    """What the shadow rays read: the cubes (Boxes) and their grid (Grid), in one flat record
-    (a parallel kernel's loop takes no tuple of tuples)."""
-
-    lo: np.ndarray
-    hi: np.ndarray
-    eps: np.ndarray
-    geo: np.ndarray
-    dims: np.ndarray
-    cells: np.ndarray
-    items: np.ndarray
-    gcells: np.ndarray
-    gitems: np.ndarray
+#: What the shadow rays read: the fields of Boxes (the cubes) then Grid's (their grid), in
+#: one flat record (a parallel kernel's loop takes no tuple of tuples).
+Rays = NamedTuple("Rays", [*Boxes.__annotations__.items(), *Grid.__annotations__.items()])
 
 
 class View(NamedTuple):
