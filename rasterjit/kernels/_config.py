@@ -43,8 +43,8 @@ def helper(**flags):
     functions call (the kernels' per-row and per-primitive helpers).  Numba builds every
     compiled function with wrappers through which Python and C may call it, unboxing each
     argument; a helper's are never called, yet they were compiled, optimised and turned to
-    machine code, the more so for helpers taking records of arrays: ~1.5 s of the ~14 s a
-    first frame compiles.  Built without them, a helper is called from compiled code as
+    machine code, the more so for helpers taking records of arrays: ~1.3 s of what a
+    first frame compiled (~15 s).  Built without them, a helper is called from compiled code as
     before, and a call from Python raises TypeError (:class:`HelperDispatcher`).  Tests
     call a helper's own code through a build with wrappers (tests.helpers.python_callable)."""
     def wrap(fn):
