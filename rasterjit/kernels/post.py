@@ -9,16 +9,16 @@ from numba import njit, prange
 from numba import uint64 as U
 
 from ._config import CACHE, ERRORS, WORKERS, borrow, helper, parallel_kernel
-from .raster import copy_into, depth_row, row_runs
+from .raster import copy_into, depth_row, marks_len, row_runs
 
 
 @parallel_kernel(error_model=ERRORS)
 def to_levels(face, shade, runs, poly_id, K, i_min, i_max, floor, rgb, workers):
     """L = floor + (255 - floor)(I - I_min)/(I_max - I_min), rounded, with I_c = K[id, c] shade
-    on surface pixels, in the precision of shade and K; background pixels (face < 0) black.  ``face``,
-    ``shade`` and ``runs`` are rasterize's: the visible polygon and the diffuse factor (0 in
-    shadow) of every pixel, and the rows' runs (raster.Runs; a row without them kept is
-    walked again).  A uniform frame (I_max = I_min) is at 255 when lit and at the floor when
+    on surface pixels, in the precision of shade and K; background pixels (face < 0) black.
+    ``face``, ``shade`` and ``runs`` are rasterize's: the visible polygon and the diffuse
+    factor (0 in shadow) of every pixel, and the rows' runs (raster.Runs; a row without them
+    kept is walked again).  A uniform frame (I_max = I_min) is at 255 when lit and at the floor when
     dark.  Worker t of ``workers`` (one a thread) does rows t, t + workers, ...."""
     H, W = face.shape
     ft = shade.dtype.type   # not an argument: a type passed from Python costs ~4 us a call
@@ -34,7 +34,7 @@ def to_levels(face, shade, runs, poly_id, K, i_min, i_max, floor, rgb, workers):
     rs_t = np.empty((nw, W + 1), np.int64)
     rf_t = np.empty((nw, W), face.dtype)
     lv_t = np.empty((nw, 3 * W), np.uint8)   # a row's levels, in cache until copied out
-    mk_t = np.empty((nw, 8 * ((W + 7) // 8)), np.uint8)   # row_runs' change marks
+    mk_t = np.empty((nw, marks_len(W)), np.uint8)   # row_runs' change marks
     for t in prange(nw):
         # borrowed (kernels._config.borrow): the per-row helpers pay no reference counts
         face_, shade_, runs_, poly_id_, K_, out_, rs_w, rf_w, lv, mk = borrow(
@@ -139,8 +139,8 @@ def resolve(samples, n, rgb, workers=WORKERS):
 def finish(face, shade, plane, poly_id, lit, K, inv_unit2, unit, out_intensity, out_depth,
            workers=WORKERS):
     """The Frame's float arrays from a pass's buffers, in one pass: the raw diffuse value
-    I_c = K[id, c] shade (in the pass's precision ft, the planes') / unit^2 in float64 world units (0 on surfaces without a
-    light, NaN on background) and the depth z_v = unit / (1/z_v), 1/z_v from the visible
+    I_c = K[id, c] shade (in the pass's precision ft, the planes') / unit^2 in float64 world
+    units (0 on surfaces without a light, NaN on background) and the depth z_v = unit / (1/z_v), 1/z_v from the visible
     polygon's plane as rasterize computed it (inf on background).  Worker t of ``workers``
     does rows t, t + workers, ...."""
     H, W = face.shape

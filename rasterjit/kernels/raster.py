@@ -115,6 +115,13 @@ def depth_row(plane, f, yc):
     return plane[f, 0], plane[f, 1] * yc + plane[f, 2]
 
 
+@njit(cache=CACHE, inline="always")
+def marks_len(W):
+    """The length of row_runs' mark buffer for a row of W columns: W rounded up to a
+    multiple of 8, so the marks are read as whole 64-bit words."""
+    return 8 * ((W + 7) // 8)
+
+
 @helper()
 def row_runs(fr, rs, rf, mask):
     """The row's runs of one polygon (``fr``: the visible polygon of every column, -1
@@ -122,11 +129,11 @@ def row_runs(fr, rs, rf, mask):
     number of runs.  Every per-pixel pass over a row walks these runs, so it does its
     per-polygon work once a run (a row has a handful) and its pixel loops are plain.
 
-    ``mask``: a uint8 row buffer of len(fr) rounded up to a multiple of 8, 8-byte aligned.
+    ``mask``: a uint8 row buffer of marks_len(len(fr)) bytes, 8-byte aligned.
     A loop that vectorises marks the columns where the polygon changes, and the marks are
     read eight at a time (as one 64-bit word; a word without a mark is skipped whole)."""
     W = len(fr)
-    n8 = (W + 7) // 8
+    n8 = marks_len(W) // 8
     mask[0] = 0
     for col in range(U(1), U(W)):
         mask[col] = np.uint8(fr[col] != fr[col - U(1)])
@@ -538,10 +545,10 @@ def rasterize(face, shadow, shade, runs, polys, mode, sp, shadow_mode, spoly, ra
     then prunes the shadow rays' branch before typing it: the shadow rays are compiled
     only into the build for frames that cast them (~40 % of the kernel's compile time).
     Returns (I_min, I_max) of I_c = K[id, c] shade over every channel of every surface pixel
-    (``K`` the reflectivity by id; products in shade's precision ft, the polygons' and
-    K's too); (inf, -inf) in mode IDS or
-    when no surface covers a pixel centre.  Worker t of ``workers`` (one a thread) does rows
-    t, t + workers, ..., so threads share the sky and the ground alike."""
+    (``K`` the reflectivity by id; products in shade's precision ft, the polygons' and K's
+    too); (inf, -inf) in mode IDS or when no surface covers a pixel centre.  Worker t of
+    ``workers`` (one a thread) does rows t, t + workers, ..., so threads share the sky and
+    the ground alike."""
     H, W = face.shape
     ft = shade.dtype.type   # the precision: a type passed from Python costs ~4 us a call
     nw = max(1, workers)
@@ -558,7 +565,7 @@ def rasterize(face, shadow, shade, runs, polys, mode, sp, shadow_mode, spoly, ra
     # face and shadow rows are copied out whole
     bufs = RowBuffers(np.empty((nw, W), ft), np.empty((nw, W), ft), np.empty((nw, W), face.dtype),
                       np.empty((nw, W), np.bool_), np.empty((nw, W + 1), np.int64),
-                      np.empty((nw, W), face.dtype), np.empty((nw, 8 * ((W + 7) // 8)), np.uint8))
+                      np.empty((nw, W), face.dtype), np.empty((nw, marks_len(W)), np.uint8))
     for t in prange(nw):
         lo[t], hi[t] = _worker_rows(t, nw, face, shadow, shade, runs, polys, mode, sp, shadow_mode,
                                     spoly, rays, K, ft, first, items, sfirst, sitems, bufs)
