@@ -18,9 +18,9 @@ from the segment's start): Bresenham's minor pixel floor(b + 1/2), Wu's pair flo
 floor(b) + 1, of the exact line's b = b0 + (k - a0) m.  That floor is monotone in k, so a
 band's pixels are one run, found from the line's crossings of the band's edges and made
 exact at both ends by evaluating the closed form (:func:`_band_window`); the pixel loops
-need no test a pixel, and the picture is the same for any number of workers.  Both
-kernels compute a run's minor pixels (and Wu's weights) in one vectorised loop, then
-write them.
+need no test a pixel, and the picture is the same for any number of workers.  Wu's kernel
+computes a run's minor pixels and weights in one vectorised loop, then blends them;
+Bresenham's computes and stores each pixel in one loop.
 
 Each segment is first clipped analytically to the screen (in floating point, before any
 conversion to an index), so endpoints at +-1e12 cost only the pixels on the screen, and no
@@ -245,7 +245,6 @@ def draw_lines(rgb, x0, y0, x1, y1, colors, workers=WORKERS):
     h = _band_rows(H, nw)
     nb = (H + h - 1) // h
     for t in prange(nw):
-        offsets = np.empty(max(H, W), np.uint64)
         kind_t, seg_t = borrow((kind, seg))   # no reference counts a segment (see borrow)
         g0, step = _bands_of(t, nb, nw)
         for g in range(g0, nb, step):
@@ -255,13 +254,14 @@ def draw_lines(rgb, x0, y0, x1, y1, colors, workers=WORKERS):
                     continue
                 a0, b0, a1, m, x_major, k0, k1 = _band_window(kind_t, seg_t, i, r0, r1, *BRESENHAM)
                 sk, sj = _strides(x_major, W)
-                # the pixels' offsets first (a loop that vectorises), then the stores
+                # offset and store in one loop: a separate loop of offsets vectorises only
+                # with AVX-512's float-to-int64 conversions and 64-bit multiplies (without
+                # them, on AVX2, it was the slower way)
                 ka, n = int(k0), int(k1 - k0) + 1
-                for q in range(n):
-                    offsets[q] = U(ka + q) * sk + U(int(_minor(ka + q, a0, b0, m, 0.5))) * sj
                 c0, c1, c2 = colors[i, 0], colors[i, 1], colors[i, 2]
                 for q in range(n):
-                    _put_at(flat, offsets[q], c0, c1, c2)
+                    _put_at(flat, U(ka + q) * sk + U(int(_minor(ka + q, a0, b0, m, 0.5))) * sj,
+                            c0, c1, c2)
 
 
 @njit(cache=CACHE, inline="always")
