@@ -155,7 +155,8 @@ class FramePlan:
 
 
 class Camera:
-    """The seed's camera in normalised units: T, the screen and its scale."""
+    """The seed's camera in normalised units: T, the screen and its scale (and, as
+    setup_camera makes it, ``rays``: its pixel_rays())."""
 
     def __init__(self, scene: Scene, unit: float):
         self.D = scene.camera.focal
@@ -452,9 +453,45 @@ def setup_camera(scene: Scene, size: tuple[int, int] | None = None,
                  scale: float | None = None) -> tuple[Camera, World, float]:
     """The camera of `scene` with its screen scale (given, or fitted), the scene's
     :class:`World` (its ``unit`` the length unit) and the near plane (normalised units);
-    size and scale override the scene's screen."""
+    size and scale override the scene's screen.  The camera and its near plane are shared
+    by the frames of scenes that agree in all they depend on (:func:`_camera_key`: a light
+    orbit at a fixed screen scale, a scene re-rendered with other options; the last CAMERAS
+    of them): read them, do not change them."""
     unit = pl.length_unit(scene)
     w = world(scene, unit)
+    key = _camera_key(scene, w, size, scale)
+    got = _cameras.pop(key, None)
+    if got is None or got[2] is not scene.cubes:
+        got = (*_new_camera(scene, w, size, scale), scene.cubes)
+        if len(_cameras) >= CAMERAS:
+            del _cameras[next(iter(_cameras))]   # the least recently used
+    _cameras[key] = got
+    return got[0], w, got[1]
+
+
+#: How many cameras setup_camera keeps (with their near planes), most recently used last.
+CAMERAS = 8
+_cameras: dict[tuple, tuple[Camera, float, tuple[Cube, ...]]] = {}
+
+
+def _camera_key(scene: Scene, w: World, size: tuple[int, int] | None, scale: float | None) -> tuple:
+    """What a camera depends on: the camera (and the signs of its eye's coordinates: 0.0 ==
+    -0.0, but T's signed zeros differ), the screen, size and scale, the unit, whether there
+    is a ground, the cubes (by identity, which setup_camera checks: hashing a thousand cubes
+    costs more than making the camera) for the near plane, and when the scale is fitted, what
+    the fit reads (the world, for the light, its rays, the axes)."""
+    eye = scene.camera.eye
+    fitted = scale is None and scene.screen.scale is None
+    return (scene.camera, math.copysign(1.0, eye[0]), math.copysign(1.0, eye[1]),
+            math.copysign(1.0, eye[2]), scene.screen, size, scale, w.unit,
+            scene.ground is None, id(scene.cubes),
+            (w, scene.axes, scene.rays) if fitted else None)
+
+
+def _new_camera(scene: Scene, w: World, size: tuple[int, int] | None,
+                scale: float | None) -> tuple[Camera, float]:
+    """setup_camera's camera, with its pixel rays, and near plane, made anew."""
+    unit = w.unit
     cam = Camera(scene, unit)
     if size is not None:
         cam.W, cam.H = size
@@ -465,7 +502,8 @@ def setup_camera(scene: Scene, size: tuple[int, int] | None = None,
         cam.scale = scene.screen.scale
     else:
         cam.scale = fit_scale(scene, cam, w, near)
-    return cam, w, frustum_near(near, cam)
+    cam.rays = cam.pixel_rays()
+    return cam, frustum_near(near, cam)
 
 
 def build(scene: Scene, shading: str = "bilinear", precision=np.float64, shadows: str = "polygon",
@@ -478,7 +516,7 @@ def build(scene: Scene, shading: str = "bilinear", precision=np.float64, shadows
     view on a finer grid)."""
     ft = precision
     cam, w, near = setup_camera(scene, size, scale)
-    ray0, ray_u, ray_v = cam.pixel_rays()
+    ray0, ray_u, ray_v = cam.rays
     W, H = cam.W, cam.H
     if ft is np.float32 and max(abs(ray_u).max() * W, abs(ray_v).max() * H, abs(ray0).max()) > FLOAT32_LIMIT:
         raise SceneError("precision='float32' cannot resolve a field of view this close to 180 "

@@ -260,7 +260,10 @@ class Scene:
             if not isinstance(c, Cube):
                 raise SceneError(f"cube[{i}] must be a Cube, got {c!r}")
             renamed.append(c if c.name == f"cube[{i}]" else dataclasses.replace(c, name=f"cube[{i}]"))
-        object.__setattr__(self, "cubes", tuple(renamed))
+        # the same tuple when nothing changed (dataclasses.replace of another part): the
+        # set-up shares a scene's geometry between frames that keep their cubes' tuple
+        same = type(self.cubes) is tuple and all(r is c for r, c in zip(renamed, self.cubes))
+        object.__setattr__(self, "cubes", self.cubes if same else tuple(renamed))
         extent = self.extent()
         if extent < MIN_EXTENT:
             raise SceneError(f"the scene is too small: its largest coordinate is {extent!r}, "

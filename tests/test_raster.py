@@ -365,6 +365,51 @@ def test_shared_world_geometry_follows_every_change_of_light_cubes_and_ground():
         w.shadow_polygons[0][0, 0, 0] = 1.0     # shared arrays are read-only
 
 
+def test_a_shared_camera_follows_every_change_it_depends_on():
+    """geometry.setup_camera shares a camera (T, the fitted scale, the near plane, the pixel
+    rays) between frames of scenes with the same camera, screen, axes, rays and world: a
+    frame after a change of any of them, or of the sign of a zero coordinate of the eye, is
+    the frame an empty cache gives; a light orbit at a fixed scale shares one camera."""
+    s = dataclasses.replace(rj.demo_scene(), camera=rj.Camera(eye=(0.0, 220.0, 180.0)), rays=rj.Rays())
+    changes = [
+        dict(camera=rj.Camera(eye=(-0.0, 220.0, 180.0))),
+        dict(camera=rj.Camera(eye=(0.0, 220.0, 180.0), focal=60.0)),
+        dict(screen=rj.Screen(width=161, height=127)),
+        dict(screen=rj.Screen(scale=0.5)),
+        dict(axes=rj.Axes(length=400.0)),
+        dict(rays=None),
+        dict(light=rj.Light((60.0, -40.0, 460.0))),
+        dict(cubes=(dataclasses.replace(s.cubes[0], corner=(-160.0, 20.0, 0.0)),)),
+        dict(ground=None),
+    ]
+    for change in changes:
+        first = rj.render(s, "exact")                 # fills the caches with s's camera
+        t = dataclasses.replace(s, **change)
+        cached = rj.render(t, "exact", samples=4)
+        geometry._cameras.clear()
+        fresh = rj.render(t, "exact", samples=4)
+        for name in ("rgb", "shadow", "ids", "intensity", "depth"):
+            np.testing.assert_array_equal(getattr(cached, name), getattr(fresh, name),
+                                          err_msg=f"{name} after {change}")
+        assert cached.scale == fresh.scale
+        np.testing.assert_array_equal(rj.render(s, "exact").rgb, first.rgb)
+    a = geometry.setup_camera(s)[0]
+    assert geometry.setup_camera(dataclasses.replace(s, light=rj.Light((60.0, -40.0, 460.0))))[0] is not a
+    assert geometry.setup_camera(s)[0] is a
+    # at a fixed scale the light does not move the camera: a light orbit shares one
+    fixed = dataclasses.replace(s, screen=rj.Screen(scale=0.5))
+    b = geometry.setup_camera(fixed)[0]
+    assert geometry.setup_camera(dataclasses.replace(fixed, light=rj.Light((60.0, -40.0, 160.0))))[0] is b
+    frames = [rj.render(dataclasses.replace(fixed, light=rj.Light((60.0, -40.0, z))), "exact").rgb
+              for z in (160.0, 170.0)]
+    geometry._cameras.clear()
+    np.testing.assert_array_equal(
+        rj.render(dataclasses.replace(fixed, light=rj.Light((60.0, -40.0, 170.0))), "exact").rgb, frames[1])
+    for k in range(geometry.CAMERAS + 2):               # at most CAMERAS are kept
+        geometry.setup_camera(s.with_size(100 + k, 80))
+    assert len(geometry._cameras) == geometry.CAMERAS
+
+
 def test_the_set_up_projection_is_the_seeds_bit_for_bit():
     """The compiled set-up's screen mapping (kernels.setup.screen) is
     pipeline.to_screen(perspective(...)) (seed Step 2 and the screen mapping) with the same
