@@ -159,7 +159,7 @@ def finish(face, shade, plane, poly_id, lit, K, inv_unit2, unit, out_intensity, 
                     continue
                 pid = poly_id[f]
                 A, B = depth_row(plane, f, yc)
-                out_depth[row, col] = unit / np.float64(A * (ft(col) + half) + B)
+                out_depth[row, col] = unit / np.float64(A * (ft(np.int32(col)) + half) + B)
                 for c in range(3):
                     out_intensity[row, col, c] = (np.float64(K[pid, c] * shade[row, col]) * inv_unit2
                                                   if lit else 0.0)

@@ -90,6 +90,9 @@ def col_range(xl, xr, width):
 
 # Pixel loops index with unsigned integers (U): Numba turns a negative signed index into one
 # from the end, a test and an add on every access that also keeps the loops from vectorising.
+# A column becomes a float through 32 bits (ft(np.int32(c)), exact for any column): x86
+# converts 64-bit integers to floats several at a time only with AVX-512, so on AVX2 a
+# conversion from 64 bits kept every pixel loop that computes a pixel centre scalar.
 
 # Shading modes (IDS, FLAT, BILINEAR, PERSPECTIVE, EXACT) and shadow modes (NO_SHADOWS,
 # SHADOW_POLYGONS, SHADOW_RAYS) of :func:`rasterize`: see rasterjit.constants.
@@ -206,7 +209,7 @@ def shade_row(mode, rs, rf, n_runs, out, yc, vx, vy, start, plane, vI, pscale, v
             else:
                 A, B = depth_row(plane, f, yc)
                 for c in range(U(col), U(end)):
-                    xc = ft(c) + half
+                    xc = ft(np.int32(c)) + half
                     z = one / (A * xc + B)
                     lx = Lx - (ex + z * (rx0 + ux * xc))
                     ly = Ly - (ey + z * (ry0 + uy * xc))
@@ -222,7 +225,7 @@ def shade_row(mode, rs, rf, n_runs, out, yc, vx, vy, start, plane, vI, pscale, v
             A, B = depth_row(plane, f, yc)
             ps = pscale[f] if pscale is not None else one
             for c in range(U(col), U(end)):
-                xc = ft(c) + half
+                xc = ft(np.int32(c)) + half
                 t = (xc - xl) * inv_w
                 t = min(max(t, zero), one)
                 s = one / ((A * xc + B) * ps) if pscale is not None else one
@@ -274,7 +277,7 @@ def _nearest_polygons(fr, izr, row, yc, vx, vy, start, r0, r1, plane, first, ite
             continue
         A, B = depth_row(plane, f, yc)
         for col in range(U(c0), U(c1)):
-            iz = A * (ft(col) + half) + B
+            iz = A * (ft(np.int32(col)) + half) + B
             if iz > izr[col]:
                 izr[col] = iz
                 fr[col] = f
@@ -342,7 +345,7 @@ def _shadow_rays_row(fr, izr, shr, sr, yc, poly_id, K, sp, rays, ft):
             g = shr[col]
             if not (K[pid, 0] * g > zero or K[pid, 1] * g > zero or K[pid, 2] * g > zero):
                 continue
-            xc = ft(col) + half
+            xc = ft(np.int32(col)) + half
             z = one / izr[col]
             px = eye[0] + z * (ray0[0] + ray_u[0] * xc + ray_v[0] * yc)
             py = eye[1] + z * (ray0[1] + ray_u[1] * xc + ray_v[1] * yc)
@@ -363,7 +366,7 @@ def _shadow_rays_row(fr, izr, shr, sr, yc, poly_id, K, sp, rays, ft):
             g = shr[col]
             if not (K[pid, 0] * g > zero or K[pid, 1] * g > zero or K[pid, 2] * g > zero):
                 continue
-            xc = ft(col) + half
+            xc = ft(np.int32(col)) + half
             z = one / izr[col]
             px = eye[0] + z * (ray0[0] + ray_u[0] * xc + ray_v[0] * yc)
             py = eye[1] + z * (ray0[1] + ray_u[1] * xc + ray_v[1] * yc)
