@@ -452,6 +452,13 @@ class Display:
         """Resend what was lost and fits the window (one write), then fill the credit window,
         writing each new packet as soon as it is coded, so the link is busy while the next is made.
 
+        At most ``window`` transmissions of packets still in flight await answers on the line
+        (one stops counting when an answer settles it, or when the timer writes it off):
+        resends, new packets and copies wait for room like the packets themselves.  Without
+        this, a device slower than the line (the firmware on QEMU on a slow machine, 1 %
+        of the bytes damaged) had resends queued ahead of it by the thousand, answered
+        none of them in time, and the link stopped making progress.
+
         When at least ``COPY_SHARE`` of the transmissions draw no answer, a line that would
         idle (the window full or the frame all sent)
         carries copies of the packets still unanswered, the longest unanswered first, one at
@@ -461,11 +468,16 @@ class Display:
         (``inf``: only when an answer comes)."""
         lossy = self._errors.rate() > NOISY
         out: list[bytes] = []
+        live = sum(not o.overdue and o.item is not None and inflight.get(o.seq) is o.item
+                   for o in self._outstanding)
         for seq in list(retx):
             item = inflight.get(seq)
             if item is None:
                 retx.remove(seq)
+            elif live >= self.window:
+                break
             elif self._fits(seq, inflight):
+                live += 1
                 retx.remove(seq)
                 if self._too_long(item):
                     # too long for the line as it is now: resend its first rows, the rest as new packets
@@ -476,7 +488,9 @@ class Display:
                 out.append(self._send(seq, item, stats))
         if out:
             self._write(b"".join(out))
-        while (len(plan) or eof) and len(inflight) < self.window and self._fits(self._next_seq, inflight):
+        while ((len(plan) or eof) and len(inflight) < self.window and live < self.window
+               and self._fits(self._next_seq, inflight)):
+            live += 1
             if len(plan):
                 if abs(plan.max_payload - self.packet_size) * 8 > plan.max_payload:
                     plan.recut(self.packet_size)   # the error rate moved: re-cut what is left
@@ -497,7 +511,7 @@ class Display:
             return self._line_free                # a copy, if one is due, when the line is idle
         spare = [s for s, i in inflight.items()
                  if i.pending < MAX_PENDING and s not in retx and not self._too_long(i)]
-        if spare:
+        if spare and live < self.window:
             seq = min(spare, key=lambda q: inflight[q].order)   # the longest unanswered first
             self._write(self._send(seq, inflight[seq], stats))
             return self._line_free
