@@ -8,8 +8,8 @@ and takes each back when the array it lent is gone.
 
 Ownership is explicit: every lent array is built on a small owner object of its own
 (:class:`_Lease`), which every view of the array, every buffer exported from it (a
-memoryview, an image built on it) and the array itself keep alive.  A ``weakref.finalize``
-on the owner gives the block back to the pool when the last of them goes, on any Python
+memoryview, an image built on it) and the array itself keep alive.  The owner's
+``__del__`` gives the block back to the pool when the last of them goes, on any Python
 (no reference counts are read).  Small arrays (below :data:`MIN_BYTES`) are not pooled: the
 allocator serves those from memory it keeps anyway.
 """
@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import math
 import threading
-import weakref
 
 import numpy as np
 
@@ -28,37 +27,58 @@ MIN_BYTES = 1 << 18
 #: Bytes of free blocks the pool keeps at most (the least recently freed are let go first).
 MAX_BYTES = 1 << 28
 
-# reentrant: a block may come back (a finalizer run by the garbage collector) while this
+# reentrant: a block may come back (a lease freed by the garbage collector) while this
 # thread is inside empty()
 _lock = threading.RLock()
-_free: list[np.ndarray] = []    # free blocks (1-D uint8), the most recently freed last
+_free: list[_Block] = []    # free blocks, the most recently freed last
+_free_bytes = 0              # their bytes
+
+
+class _Block:
+    """A free block of memory: the 1-D uint8 array that owns it, and its address."""
+
+    __slots__ = ("array", "address", "nbytes")
+
+    def __init__(self, nbytes: int) -> None:
+        self.array = np.empty(nbytes, np.uint8)
+        self.address = self.array.ctypes.data
+        self.nbytes = nbytes
 
 
 class _Lease:
     """The owner of one lent array's memory: numpy builds the array on this object's
-    ``__array_interface__``, so everything that uses the memory keeps it alive."""
+    ``__array_interface__``, so everything that uses the memory keeps it alive, and the
+    block goes back to the pool when the lease itself goes (``__del__`` runs when the last
+    holder lets go, or when the garbage collector frees a cycle that held it)."""
 
-    __slots__ = ("__array_interface__", "block", "__weakref__")
+    __slots__ = ("__array_interface__", "block")
 
-    def __init__(self, block: np.ndarray, shape: tuple[int, ...], dtype: np.dtype) -> None:
+    def __init__(self, block: _Block, shape: tuple[int, ...], typestr: str) -> None:
         self.block = block
-        self.__array_interface__ = {"version": 3, "shape": shape, "typestr": dtype.str,
-                                    "descr": dtype.descr, "strides": None,
-                                    "data": (block.ctypes.data, False)}
+        self.__array_interface__ = {"version": 3, "shape": shape, "typestr": typestr,
+                                    "data": (block.address, False)}
+
+    def __del__(self) -> None:
+        try:
+            _give_back(self.block)
+        except Exception:   # at interpreter exit the module may be gone; nothing to keep
+            pass
 
 
-def _give_back(block: np.ndarray) -> None:
+def _give_back(block: _Block) -> None:
+    global _free_bytes
     with _lock:
         _free.append(block)
-        total = sum(b.nbytes for b in _free)
-        while total > MAX_BYTES and _free:
-            total -= _free.pop(0).nbytes
+        _free_bytes += block.nbytes
+        while _free_bytes > MAX_BYTES:
+            _free_bytes -= _free.pop(0).nbytes
 
 
 def empty(shape: tuple[int, ...], dtype) -> np.ndarray:
     """An uninitialised C-contiguous array, on a free pooled block when there is one."""
+    global _free_bytes
     dtype = np.dtype(dtype)
-    shape = tuple(int(n) for n in shape)
+    shape = tuple(map(int, shape))
     nbytes = math.prod(shape) * dtype.itemsize      # Python ints: no overflow
     if nbytes < MIN_BYTES or dtype.hasobject:
         return np.empty(shape, dtype)
@@ -67,12 +87,11 @@ def empty(shape: tuple[int, ...], dtype) -> np.ndarray:
         for i in range(len(_free) - 1, -1, -1):      # the most recently freed first
             if _free[i].nbytes == nbytes:
                 block = _free.pop(i)
+                _free_bytes -= nbytes
                 break
     if block is None:
-        block = np.empty(nbytes, np.uint8)
-    lease = _Lease(block, shape, dtype)
-    weakref.finalize(lease, _give_back, block).atexit = False
-    return np.asarray(lease)
+        block = _Block(nbytes)
+    return np.asarray(_Lease(block, shape, dtype.str))
 
 
 def full(shape: tuple[int, ...], value, dtype) -> np.ndarray:
@@ -84,5 +103,7 @@ def full(shape: tuple[int, ...], value, dtype) -> np.ndarray:
 
 def clear() -> None:
     """Let go of every free block (blocks still lent out come back when they are freed)."""
+    global _free_bytes
     with _lock:
         _free.clear()
+        _free_bytes = 0
