@@ -11,7 +11,7 @@ from numba import njit, prange
 from numba import uint64 as U
 
 from rasterjit.kernels._config import CACHE, ERRORS, PARALLEL
-from rasterjit.kernels.raster import col_range, span_cols
+from rasterjit.kernels.raster import col_range, copy_into, span_cols
 
 #: Rows are dealt to the threads in this many interleaved stripes (stripe t has rows
 #: t, t + STRIPES, ...), so a triangle's rows are shared evenly whatever its shape.
@@ -24,9 +24,12 @@ def fill_flat(rgb, vx, vy, start, colors):
     polygons over earlier ones; polygon ``f`` owns the vertices ``start[f]:start[f+1]`` of
     ``vx``, ``vy`` (screen pixels, any finite float64: spans are clipped to the screen) and
     has the colour ``colors[f]``.  The fill rule is the product's (kernels/raster.py).  A
-    span is a loop of three byte stores a pixel at unsigned offsets (no negative-index
-    test): copying it from a pattern in slices was slower, and far slower where Numba
-    compiles the slices serially."""
+    span is a byte copy from a row of its colour that each stripe keeps (made as far as
+    its spans need, again when the colour changes): a plain copy vectorises however the
+    loop is built, whereas three byte stores a pixel (stores at a stride of 3) compiled to
+    vector code only in some builds: on one machine a fresh build filled the benchmark's
+    triangle in ~35 us and the same build loaded from Numba's cache in ~190 us.  The copy
+    takes ~40 us fresh and ~65 us cached there (as a build for a generic x86-64 does)."""
     H, W = rgb.shape[0], rgb.shape[1]
     flat = rgb.reshape(-1)
     n = len(start) - 1
@@ -39,15 +42,24 @@ def fill_flat(rgb, vx, vy, start, colors):
             lo = min(lo, vy[i])
             hi = max(hi, vy[i])
         r0[f], r1[f] = col_range(lo, hi, H)
+    pattern = np.empty((STRIPES, 3 * W), np.uint8)
     for t in prange(STRIPES):
+        row_colour = pattern[t]
+        made = 0            # pixels of row_colour made, in the colour of polygon `of`
+        of = -1
         for row in range(t, H, STRIPES):
             yc = row + 0.5
             for f in range(n):
                 c0, c1 = span_cols(vx, vy, start, r0, r1, f, row, yc, W)
                 if c1 <= c0:
                     continue
-                a, b, c = colors[f, 0], colors[f, 1], colors[f, 2]
-                for o in range(U(3 * (row * W + c0)), U(3 * (row * W + c1)), U(3)):
-                    flat[o] = a
-                    flat[o + U(1)] = b
-                    flat[o + U(2)] = c
+                if of < 0 or (colors[f, 0] != colors[of, 0] or colors[f, 1] != colors[of, 1]
+                              or colors[f, 2] != colors[of, 2]):
+                    of = f
+                    made = 0
+                for o in range(U(3 * made), U(3 * (c1 - c0)), U(3)):
+                    row_colour[o] = colors[f, 0]
+                    row_colour[o + U(1)] = colors[f, 1]
+                    row_colour[o + U(2)] = colors[f, 2]
+                made = max(made, c1 - c0)
+                copy_into(flat, 3 * (row * W + c0), row_colour, 0, 3 * (c1 - c0))
