@@ -27,9 +27,8 @@ def fill_flat(rgb, vx, vy, start, colors):
     span is a byte copy from a row of its colour that each stripe keeps (made as far as
     its spans need, again when the colour changes): a plain copy vectorises however the
     loop is built, whereas three byte stores a pixel (stores at a stride of 3) compiled to
-    vector code only in some builds: on one machine a fresh build filled the benchmark's
-    triangle in ~35 us and the same build loaded from Numba's cache in ~190 us.  The copy
-    takes ~40 us fresh and ~65 us cached there (as a build for a generic x86-64 does)."""
+    vector code in some builds and not in others (a build loaded from Numba's cache among
+    them, on one machine: 5x slower)."""
     H, W = rgb.shape[0], rgb.shape[1]
     flat = rgb.reshape(-1)
     n = len(start) - 1

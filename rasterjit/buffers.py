@@ -35,7 +35,7 @@ _free_bytes = 0              # their bytes
 
 
 class _Block:
-    """A free block of memory: the 1-D uint8 array that owns it, and its address."""
+    """A pooled block of memory: the 1-D uint8 array that owns it, and its address."""
 
     __slots__ = ("array", "address", "nbytes")
 
@@ -75,12 +75,14 @@ def _give_back(block: _Block) -> None:
 
 
 def empty(shape: tuple[int, ...], dtype) -> np.ndarray:
-    """An uninitialised C-contiguous array, on a free pooled block when there is one."""
+    """An uninitialised C-contiguous array, on a free pooled block when there is one
+    (arrays of a plain dtype from MIN_BYTES; others as ``np.empty`` makes them)."""
     global _free_bytes
     dtype = np.dtype(dtype)
     shape = tuple(map(int, shape))
     nbytes = math.prod(shape) * dtype.itemsize      # Python ints: no overflow
-    if nbytes < MIN_BYTES or dtype.hasobject:
+    plain = not dtype.hasobject and dtype.fields is None and dtype.subdtype is None
+    if nbytes < MIN_BYTES or not plain:
         return np.empty(shape, dtype)
     block = None
     with _lock:
