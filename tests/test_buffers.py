@@ -106,3 +106,12 @@ def test_blocks_are_lent_by_size_and_the_pool_is_bounded():
     assert sum(blk.nbytes for blk in buffers._free) <= buffers.MAX_BYTES
     buffers.clear()
     assert buffers._free == []
+
+
+def test_any_dtype_comes_back_as_asked():
+    for dtype in (np.dtype([("a", "f8"), ("b", "i4")]), np.dtype((np.float64, 3)), np.dtype(">f8"),
+                  np.dtype(np.int16), np.dtype(np.bool_)):
+        a = buffers.empty((512, 512), dtype)
+        assert a.dtype == np.empty((512, 512), dtype).dtype and a.shape == np.empty((512, 512), dtype).shape
+        a[...] = np.zeros((), a.dtype) if a.dtype.fields else 0
+        assert a.flags.c_contiguous and a.flags.writeable
