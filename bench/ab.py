@@ -80,7 +80,7 @@ def frame_scene(rj: ModuleType, width: int, height: int, cubes: int) -> Any:
 #: renders N frames and prints their seconds; "" ends it.
 WORKER = r"""
 import sys, time
-dest, name, root, shading, threads, w, h, cubes = sys.argv[1:9]
+dest, name, root, shading, shadows, threads, w, h, cubes = sys.argv[1:10]
 sys.path[:0] = [dest, root]
 import numba
 numba.set_num_threads(min(int(threads), numba.config.NUMBA_NUM_THREADS))
@@ -88,14 +88,14 @@ from bench import ab
 rj = __import__(name)
 scene = ab.frame_scene(rj, int(w), int(h), int(cubes))
 for _ in range(5):
-    rj.render(scene, shading=shading)
+    rj.render(scene, shading=shading, shadows=shadows)
 print("ready", numba.get_num_threads(), flush=True)
 for line in sys.stdin:
     if not line.strip():
         break
     t = time.perf_counter()
     for _ in range(int(line)):
-        rj.render(scene, shading=shading)
+        rj.render(scene, shading=shading, shadows=shadows)
     print(time.perf_counter() - t, flush=True)
 """
 
@@ -105,7 +105,7 @@ def _start_worker(dest: Path, name: str, args: argparse.Namespace) -> tuple[subp
     w, h = args.size
     env = dict(os.environ, NUMBA_CACHE_DIR=str(dest / f"cache_{name}"))
     p = subprocess.Popen([sys.executable, "-c", WORKER, str(dest), name, str(ROOT), args.shading,
-                          str(args.threads), str(w), str(h), str(args.cubes)],
+                          args.shadows, str(args.threads), str(w), str(h), str(args.cubes)],
                          stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                          text=True, env=env)
     line = p.stdout.readline().split()
@@ -197,6 +197,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--cubes", type=int, default=0, metavar="N",
                    help="a grid of N cubes over the demo's ground instead of the demo scene")
     p.add_argument("--shading", default="exact", help="render() shading (default exact)")
+    p.add_argument("--shadows", default="polygon", help="render() shadows (default polygon)")
     p.add_argument("--threads", type=_positive, default=2, help="Numba threads (default 2)")
     p.add_argument("--rounds", type=_positive, default=15, help="samples of each (default 15)")
     p.add_argument("--frames", type=_positive, default=5, help="frames a sample (default 5)")
@@ -238,7 +239,7 @@ def main(argv: list[str] | None = None) -> int:
             unit = 1e3
             w, h = args.size
             what = (f"{w}x{h} {'demo' if not args.cubes else f'{args.cubes} cubes'}, "
-                    f"{args.shading}, {started[0][1]} thread(s) (ms a frame)")
+                    f"{args.shading}, shadows={args.shadows}, {started[0][1]} thread(s) (ms a frame)")
     a, b = (statistics.median(t) * unit for t in times)
     print(f"{what}: A {args.a} {a:.3f}  B {args.b} {b:.3f}  B/A {b / a:.3f} "
           f"(medians of {args.rounds} alternating samples)")

@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+from numba import njit
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -330,3 +331,63 @@ def test_under_no_shadow_only_for_lit_ground_points(n):
     # the empty grid decides nothing
     e_geo, e_dims = sg.empty()[:2]
     assert not sg.under_no_shadow(0.9, 0.9, 0.0, L[0] - 0.9, L[1] - 0.9, L[2], e_geo, e_dims, F64_ULP)
+
+
+@njit(error_model="numpy")
+def _under_no_shadow_branching(px, py, pz, dx, dy, dz, geo, dims, ulp):
+    """The map's outer test as the raster kernel made it before its ground loop lost its
+    branches: each test returns early."""
+    if dims[sg._MAP] != sg.MAP_ON:
+        return False
+    m = max(abs(px), abs(py), abs(pz))
+    if not 32.0 * ulp * (m + 2.0) <= geo[sg._PAD]:
+        return False
+    zpz = np.float64(pz)
+    ez = np.float64(dz)
+    if not (abs(zpz) <= 0.25 * geo[sg._PAD] and ez > 0.0):
+        return False
+    s = -zpz / ez
+    gx = np.float64(px) + s * np.float64(dx)
+    gy = np.float64(py) + s * np.float64(dy)
+    return gx < geo[sg._MA] or gx > geo[sg._MB] or gy < geo[sg._MA + 1] or gy > geo[sg._MB + 1]
+
+
+@njit(error_model="numpy")
+def _decisions(p, d, geo, dims, ulp):
+    out = np.empty((len(p), 2), np.bool_)
+    for i in range(len(p)):
+        out[i, 0] = sg.under_no_shadow(p[i, 0], p[i, 1], p[i, 2], d[i, 0], d[i, 1], d[i, 2], geo, dims, ulp)
+        out[i, 1] = _under_no_shadow_branching(p[i, 0], p[i, 1], p[i, 2], d[i, 0], d[i, 1], d[i, 2],
+                                               geo, dims, ulp)
+    return out
+
+
+@pytest.mark.parametrize("ft", [np.float64, np.float32])
+def test_the_branch_free_map_test_decides_as_the_branching_one(ft):
+    """The ground's mark loop (kernels.raster) computes every term of the map's test, where
+    the branching form stopped at the first false one: the same decision for every point,
+    the light level with it (a division by zero), below it, at infinity or NaN included."""
+    rng = np.random.default_rng(7)
+    lo, hi = _random_boxes(rng, 5)
+    L = np.array([0.2, -0.1, 0.8])
+    geo, dims = sg.build(lo, hi, L, True, np.array([-1.0, -1.0, 1.0, 1.0]), True)[:2]
+    pad = geo[sg._PAD]
+    n = 20000
+    p = rng.uniform(-1.2, 1.2, (n, 3))
+    p[:, 2] = rng.choice([0.0, -0.0, 1e-7, -1e-7, 0.2 * pad, 0.3 * pad, 0.25 * pad, 1.0], n)
+    d = L - p
+    special = [0.0, -0.0, np.inf, -np.inf, np.nan, 1e300, -1e300, 5e-324]
+    for col in range(6):                       # each coordinate made special in some points
+        rows = rng.choice(n, 300, replace=False)
+        target = p if col < 3 else d
+        target[rows, col % 3] = rng.choice(special, 300)
+    d[rng.choice(n, 500, replace=False), 2] = 0.0   # the light level with the point
+    ulp = float(np.finfo(ft).eps)
+    with np.errstate(all="ignore"):
+        pf, df = p.astype(ft), d.astype(ft)
+    got = _decisions(pf, df, geo, dims, ulp)
+    assert (got[:, 0] == got[:, 1]).all()
+    assert 1000 < got[:, 0].sum() < n - 1000    # both answers are common
+    off = dims.copy()
+    off[sg._MAP] = sg.MAP_OFF
+    assert not _decisions(pf, df, geo, off, ulp).any()

@@ -41,7 +41,7 @@ from numba.cpython.unsafe.numbers import trailing_zeros
 from ..constants import (BILINEAR, EXACT, FLAT, I_LIMIT, IDS, NO_SHADOWS, PERSPECTIVE,  # noqa: F401
                          ROW_RUNS, SHADOW_POLYGONS, SHADOW_RAYS)
 from ._config import CACHE, ERRORS, borrow, helper, parallel_kernel
-from .shadowgrid import blocked_in, marches, test_all, under_no_shadow
+from .shadowgrid import blocked_in, lit_by_map, map_bounds, map_on, marches, test_all
 
 
 @helper()
@@ -312,14 +312,16 @@ def _shadow_polygons_row(rs, rf, n_runs, shr, sr, row, yc, poly_id, spoly, first
 
 
 @helper()
-def _shadow_rays_row(fr, izr, shr, sr, yc, poly_id, K, sp, rays, ft):
+def _shadow_rays_row(rs, rf, n_runs, izr, shr, sr, mark, yc, poly_id, K, sp, rays, ft):
     """Exact shadows: a shadow ray from the surface point under every lit pixel of the row
     (K_c shade > 0 in some channel) to the light; a pixel whose ray passes through any cube's
     interior (other than its own, which is convex) gets no direct light.  Cubes shadow the
     ground and each other.  Which cubes a ray is tested against comes from the scene's
     grid (kernels.shadowgrid.build): those it can hit, so the same pixels as testing every
-    cube; a lit ground pixel under no cube's shadow casts no ray.  ``rays``: geometry.Rays,
-    the cubes and their grid."""
+    cube; a lit ground pixel under no cube's shadow casts no ray.  The row is walked run by
+    run (row_runs): background runs, and a lone cube's own runs (no other box to meet), are
+    passed over whole.  ``mark``: a uint8 row buffer (the ground runs' undecided pixels).
+    ``rays``: geometry.Rays, the cubes and their grid."""
     eye, light, ray0, ray_u, ray_v = sp.eye, sp.light, sp.ray0, sp.ray_u, sp.ray_v
     lo, hi, eps = rays.lo, rays.hi, rays.eps
     geo, dims, cells, items, gcells, gitems = rays.geo, rays.dims, rays.cells, rays.items, \
@@ -332,51 +334,80 @@ def _shadow_rays_row(fr, izr, shr, sr, yc, poly_id, K, sp, rays, ft):
     # machine epsilon of ft (float32's 1 + 1e-10 rounds to 1)
     ulp = 1.1920928955078125e-07 if one + ft(1e-10) == one else 2.220446049250313e-16
     nb = lo.shape[0]
-    # two copies of the loop, not one with a branch a ray: the march inlined into the loop
-    # of few boxes slowed its every ray (register pressure)
-    if marches(dims):
-        for col in range(len(fr)):
-            f = fr[col]
-            if f < 0:
-                continue
-            pid = poly_id[f]
-            if nb == 0 or (nb == 1 and pid > 0):
-                continue              # no box but the pixel's own cube: nothing to test
-            g = shr[col]
-            if not (K[pid, 0] * g > zero or K[pid, 1] * g > zero or K[pid, 2] * g > zero):
-                continue
-            xc = ft(np.int32(col)) + half
-            z = one / izr[col]
-            px = eye[0] + z * (ray0[0] + ray_u[0] * xc + ray_v[0] * yc)
-            py = eye[1] + z * (ray0[1] + ray_u[1] * xc + ray_v[1] * yc)
-            pz = eye[2] + z * (ray0[2] + ray_u[2] * xc + ray_v[2] * yc)
-            dx, dy, dz = light[0] - px, light[1] - py, light[2] - pz
-            if blocked_in(px, py, pz, dx, dy, dz, pid - 1, pid == 0, lo, hi, t_min, t_max,
-                          geo, dims, cells, items, gcells, gitems, ulp):
-                sr[col] = True
-                shr[col] = zero
-    else:
-        for col in range(len(fr)):
-            f = fr[col]
-            if f < 0:
-                continue
-            pid = poly_id[f]
-            if nb == 0 or (nb == 1 and pid > 0):
-                continue              # no box but the pixel's own cube: nothing to test
-            g = shr[col]
-            if not (K[pid, 0] * g > zero or K[pid, 1] * g > zero or K[pid, 2] * g > zero):
-                continue
-            xc = ft(np.int32(col)) + half
-            z = one / izr[col]
-            px = eye[0] + z * (ray0[0] + ray_u[0] * xc + ray_v[0] * yc)
-            py = eye[1] + z * (ray0[1] + ray_u[1] * xc + ray_v[1] * yc)
-            pz = eye[2] + z * (ray0[2] + ray_u[2] * xc + ray_v[2] * yc)
-            dx, dy, dz = light[0] - px, light[1] - py, light[2] - pz
-            if pid == 0 and under_no_shadow(px, py, pz, dx, dy, dz, geo, dims, ulp):
-                continue              # a ground point under no box's shadow is lit
-            if test_all(px, py, pz, dx, dy, dz, pid - 1, lo, hi, t_min, t_max):
-                sr[col] = True
-                shr[col] = zero
+    march = marches(dims)
+    ground_map = map_on(dims)
+    # the ground's loops read scalars only (an array read in the loop keeps it scalar); the
+    # same operations in the same order as the other loops, so the same points
+    pad, ax, ay, bx, by = map_bounds(geo)
+    ex, ey, ez = eye[0], eye[1], eye[2]
+    r0x, r0y, r0z = ray0[0], ray0[1], ray0[2]
+    ux, uy, uz = ray_u[0], ray_u[1], ray_u[2]
+    vx_, vy_, vz_ = ray_v[0], ray_v[1], ray_v[2]
+    Lx, Ly, Lz = light[0], light[1], light[2]
+    for r in range(n_runs):
+        f = rf[r]
+        if f < 0:
+            continue
+        pid = poly_id[f]
+        if nb == 0 or (nb == 1 and pid > 0):
+            continue                  # no box but the pixel's own cube: nothing to test
+        k0, k1, k2 = K[pid, 0], K[pid, 1], K[pid, 2]
+        # two copies of the loop, not one with a branch a ray: the march inlined into the
+        # loop of few boxes slowed its every ray (register pressure)
+        if march:
+            for col in range(rs[r], rs[r + 1]):
+                g = shr[col]
+                if not (k0 * g > zero or k1 * g > zero or k2 * g > zero):
+                    continue
+                xc = ft(np.int32(col)) + half
+                z = one / izr[col]
+                px = eye[0] + z * (ray0[0] + ray_u[0] * xc + ray_v[0] * yc)
+                py = eye[1] + z * (ray0[1] + ray_u[1] * xc + ray_v[1] * yc)
+                pz = eye[2] + z * (ray0[2] + ray_u[2] * xc + ray_v[2] * yc)
+                dx, dy, dz = light[0] - px, light[1] - py, light[2] - pz
+                if blocked_in(px, py, pz, dx, dy, dz, pid - 1, pid == 0, lo, hi, t_min, t_max,
+                              geo, dims, cells, items, gcells, gitems, ulp):
+                    sr[col] = True
+                    shr[col] = zero
+        elif pid == 0 and ground_map:
+            # the ground: first which lit pixels the map leaves undecided (mark: a loop
+            # without a branch, of scalars, which vectorises), then a ray from each of them
+            a, b = rs[r], rs[r + 1]
+            for col in range(U(a), U(b)):
+                g = shr[col]
+                xc = ft(np.int32(col)) + half
+                z = one / izr[col]
+                px = ex + z * (r0x + ux * xc + vx_ * yc)
+                py = ey + z * (r0y + uy * xc + vy_ * yc)
+                pz = ez + z * (r0z + uz * xc + vz_ * yc)
+                lit = (k0 * g > zero) | (k1 * g > zero) | (k2 * g > zero)
+                free = lit_by_map(px, py, pz, Lx - px, Ly - py, Lz - pz, pad, ax, ay, bx, by, ulp)
+                mark[col] = np.uint8(lit & (not free))
+            for col in range(a, b):
+                if mark[col] == 0:
+                    continue
+                xc = ft(np.int32(col)) + half
+                z = one / izr[col]
+                px = ex + z * (r0x + ux * xc + vx_ * yc)
+                py = ey + z * (r0y + uy * xc + vy_ * yc)
+                pz = ez + z * (r0z + uz * xc + vz_ * yc)
+                if test_all(px, py, pz, Lx - px, Ly - py, Lz - pz, -1, lo, hi, t_min, t_max):
+                    sr[col] = True
+                    shr[col] = zero
+        else:
+            for col in range(rs[r], rs[r + 1]):
+                g = shr[col]
+                if not (k0 * g > zero or k1 * g > zero or k2 * g > zero):
+                    continue
+                xc = ft(np.int32(col)) + half
+                z = one / izr[col]
+                px = eye[0] + z * (ray0[0] + ray_u[0] * xc + ray_v[0] * yc)
+                py = eye[1] + z * (ray0[1] + ray_u[1] * xc + ray_v[1] * yc)
+                pz = eye[2] + z * (ray0[2] + ray_u[2] * xc + ray_v[2] * yc)
+                dx, dy, dz = light[0] - px, light[1] - py, light[2] - pz
+                if test_all(px, py, pz, dx, dy, dz, pid - 1, lo, hi, t_min, t_max):
+                    sr[col] = True
+                    shr[col] = zero
 
 
 @helper()
@@ -520,7 +551,7 @@ def _worker_rows(t, nw, face, shadow, shade, runs, polys, mode, sp, shadow_mode,
             if shadow_mode == SHADOW_POLYGONS:
                 _shadow_polygons_row(rs, rf, n_runs, shr, sr, row, yc, poly_id, spoly, sfirst, sitems)
             elif rays is not None:
-                _shadow_rays_row(fr, izr, shr, sr, yc, poly_id, K, sp, rays_, ft)
+                _shadow_rays_row(rs, rf, n_runs, izr, shr, sr, mk, yc, poly_id, K, sp, rays_, ft)
             a, b = _row_range(rs, rf, n_runs, shr, poly_id, K, a, b)
             _store_surface(shade[row], shr, rs, rf, n_runs)
         copy_into(face[row], 0, fr, 0, W)

@@ -288,16 +288,38 @@ def under_no_shadow(px, py, pz, dx, dy, dz, geo, dims, ulp):
     and the ray's line meeting z = 0 outside every box's (grown) shadow rectangle (the
     same decision :func:`blocked_in` makes first; module docstring), for any number of
     boxes."""
-    if dims[_MAP] != MAP_ON or not ray_delta(px, py, pz, geo, ulp):
-        return False
+    pad, ax, ay, bx, by = map_bounds(geo)
+    return dims[_MAP] == MAP_ON and lit_by_map(px, py, pz, dx, dy, dz, pad, ax, ay, bx, by, ulp)
+
+
+@njit(cache=CACHE, inline="always", error_model=ERRORS)
+def lit_by_map(px, py, pz, dx, dy, dz, pad, ax, ay, bx, by, ulp):
+    """:func:`under_no_shadow` with the map on (pad and the shadows' union [ax, bx] x
+    [ay, by]: :func:`map_bounds`), written without a branch (every term is computed, the
+    tests joined by ``&`` and ``|``) and of scalars only, so a loop of it vectorises; where
+    a term is undefined (the light level with P: a division by zero) a test it feeds is
+    false, as it is not reached in the branching form."""
+    m = max(abs(px), abs(py), abs(pz))
+    near = 32.0 * ulp * (m + 2.0) <= pad          # ray_delta
     zpz = np.float64(pz)
     ez = np.float64(dz)
-    if not (abs(zpz) <= 0.25 * geo[_PAD] and ez > 0.0):
-        return False
     s = -zpz / ez
     gx = np.float64(px) + s * np.float64(dx)
     gy = np.float64(py) + s * np.float64(dy)
-    return gx < geo[_MA] or gx > geo[_MB] or gy < geo[_MA + 1] or gy > geo[_MB + 1]
+    outside = (gx < ax) | (gx > bx) | (gy < ay) | (gy > by)
+    return near & (abs(zpz) <= 0.25 * pad) & (ez > 0.0) & outside
+
+
+@njit(cache=CACHE, inline="always", error_model=ERRORS)
+def map_bounds(geo):
+    """(pad, ax, ay, bx, by): the arguments of :func:`lit_by_map` from a grid's geo."""
+    return geo[_PAD], geo[_MA], geo[_MA + 1], geo[_MB], geo[_MB + 1]
+
+
+@njit(cache=CACHE, inline="always", error_model=ERRORS)
+def map_on(dims):
+    """Whether the scene's ground map is on (:func:`build`)."""
+    return dims[_MAP] == MAP_ON
 
 
 @njit(cache=CACHE, inline="always", error_model=ERRORS)
