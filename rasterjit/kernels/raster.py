@@ -311,6 +311,18 @@ def _shadow_polygons_row(rs, rf, n_runs, shr, sr, row, yc, poly_id, spoly, first
                     shr[col] = 0.0
 
 
+@njit(cache=CACHE, inline="always", error_model=ERRORS)
+def surface_point(col, iz, yc, cam, ft):
+    """The surface point P = E + z_v (ray0 + ray_u u + ray_v v) under the centre (u, v) =
+    (col + 0.5, yc) of a pixel whose surface has 1/z_v = iz (geometry.Camera.pixel_rays),
+    in ft; ``cam``: (E, ray0, ray_u, ray_v) as twelve scalars."""
+    ex, ey, ez, r0x, r0y, r0z, ux, uy, uz, vx, vy, vz = cam
+    xc = ft(np.int32(col)) + ft(0.5)
+    z = ft(1.0) / iz
+    return (ex + z * (r0x + ux * xc + vx * yc), ey + z * (r0y + uy * xc + vy * yc),
+            ez + z * (r0z + uz * xc + vz * yc))
+
+
 @helper()
 def _shadow_rays_row(rs, rf, n_runs, izr, shr, sr, mark, yc, poly_id, K, sp, rays, ft):
     """Exact shadows: a shadow ray from the surface point under every lit pixel of the row
@@ -326,7 +338,6 @@ def _shadow_rays_row(rs, rf, n_runs, izr, shr, sr, mark, yc, poly_id, K, sp, ray
     lo, hi, eps = rays.lo, rays.hi, rays.eps
     geo, dims, cells, items, gcells, gitems = rays.geo, rays.dims, rays.cells, rays.items, \
         rays.gcells, rays.gitems
-    half = ft(0.5)
     one = ft(1.0)
     zero = ft(0.0)
     t_min = eps[0]
@@ -336,13 +347,10 @@ def _shadow_rays_row(rs, rf, n_runs, izr, shr, sr, mark, yc, poly_id, K, sp, ray
     nb = lo.shape[0]
     march = marches(dims)
     ground_map = map_on(dims)
-    # the ground's loops read scalars only (an array read in the loop keeps it scalar); the
-    # same operations in the same order as the other loops, so the same points
+    # the loops read scalars only (an array read in the ground's mark loop keeps it scalar)
     pad, ax, ay, bx, by = map_bounds(geo)
-    ex, ey, ez = eye[0], eye[1], eye[2]
-    r0x, r0y, r0z = ray0[0], ray0[1], ray0[2]
-    ux, uy, uz = ray_u[0], ray_u[1], ray_u[2]
-    vx_, vy_, vz_ = ray_v[0], ray_v[1], ray_v[2]
+    cam = (eye[0], eye[1], eye[2], ray0[0], ray0[1], ray0[2], ray_u[0], ray_u[1], ray_u[2],
+           ray_v[0], ray_v[1], ray_v[2])
     Lx, Ly, Lz = light[0], light[1], light[2]
     for r in range(n_runs):
         f = rf[r]
@@ -359,14 +367,9 @@ def _shadow_rays_row(rs, rf, n_runs, izr, shr, sr, mark, yc, poly_id, K, sp, ray
                 g = shr[col]
                 if not (k0 * g > zero or k1 * g > zero or k2 * g > zero):
                     continue
-                xc = ft(np.int32(col)) + half
-                z = one / izr[col]
-                px = eye[0] + z * (ray0[0] + ray_u[0] * xc + ray_v[0] * yc)
-                py = eye[1] + z * (ray0[1] + ray_u[1] * xc + ray_v[1] * yc)
-                pz = eye[2] + z * (ray0[2] + ray_u[2] * xc + ray_v[2] * yc)
-                dx, dy, dz = light[0] - px, light[1] - py, light[2] - pz
-                if blocked_in(px, py, pz, dx, dy, dz, pid - 1, pid == 0, lo, hi, t_min, t_max,
-                              geo, dims, cells, items, gcells, gitems, ulp):
+                px, py, pz = surface_point(col, izr[col], yc, cam, ft)
+                if blocked_in(px, py, pz, Lx - px, Ly - py, Lz - pz, pid - 1, pid == 0, lo, hi,
+                              t_min, t_max, geo, dims, cells, items, gcells, gitems, ulp):
                     sr[col] = True
                     shr[col] = zero
         elif pid == 0 and ground_map:
@@ -375,22 +378,14 @@ def _shadow_rays_row(rs, rf, n_runs, izr, shr, sr, mark, yc, poly_id, K, sp, ray
             a, b = rs[r], rs[r + 1]
             for col in range(U(a), U(b)):
                 g = shr[col]
-                xc = ft(np.int32(col)) + half
-                z = one / izr[col]
-                px = ex + z * (r0x + ux * xc + vx_ * yc)
-                py = ey + z * (r0y + uy * xc + vy_ * yc)
-                pz = ez + z * (r0z + uz * xc + vz_ * yc)
+                px, py, pz = surface_point(col, izr[col], yc, cam, ft)
                 lit = (k0 * g > zero) | (k1 * g > zero) | (k2 * g > zero)
                 free = lit_by_map(px, py, pz, Lx - px, Ly - py, Lz - pz, pad, ax, ay, bx, by, ulp)
                 mark[col] = np.uint8(lit & (not free))
             for col in range(a, b):
                 if mark[col] == 0:
                     continue
-                xc = ft(np.int32(col)) + half
-                z = one / izr[col]
-                px = ex + z * (r0x + ux * xc + vx_ * yc)
-                py = ey + z * (r0y + uy * xc + vy_ * yc)
-                pz = ez + z * (r0z + uz * xc + vz_ * yc)
+                px, py, pz = surface_point(col, izr[col], yc, cam, ft)
                 if test_all(px, py, pz, Lx - px, Ly - py, Lz - pz, -1, lo, hi, t_min, t_max):
                     sr[col] = True
                     shr[col] = zero
@@ -399,13 +394,8 @@ def _shadow_rays_row(rs, rf, n_runs, izr, shr, sr, mark, yc, poly_id, K, sp, ray
                 g = shr[col]
                 if not (k0 * g > zero or k1 * g > zero or k2 * g > zero):
                     continue
-                xc = ft(np.int32(col)) + half
-                z = one / izr[col]
-                px = eye[0] + z * (ray0[0] + ray_u[0] * xc + ray_v[0] * yc)
-                py = eye[1] + z * (ray0[1] + ray_u[1] * xc + ray_v[1] * yc)
-                pz = eye[2] + z * (ray0[2] + ray_u[2] * xc + ray_v[2] * yc)
-                dx, dy, dz = light[0] - px, light[1] - py, light[2] - pz
-                if test_all(px, py, pz, dx, dy, dz, pid - 1, lo, hi, t_min, t_max):
+                px, py, pz = surface_point(col, izr[col], yc, cam, ft)
+                if test_all(px, py, pz, Lx - px, Ly - py, Lz - pz, pid - 1, lo, hi, t_min, t_max):
                     sr[col] = True
                     shr[col] = zero
 
