@@ -277,8 +277,14 @@ def _ground_map(lo, hi, light, has_light, square, has_ground, pad, geo, dims):
 def ray_delta(px, py, pz, geo, ulp):
     """Whether a ray from (px, py, pz) may be marched: 4 delta <= pad, delta the slab
     test's reach (module docstring) with |box|, |light| <= 1 (normalised units)."""
+    return delta_within(px, py, pz, geo[_PAD], ulp)
+
+
+@njit(cache=CACHE, inline="always", error_model=ERRORS)
+def delta_within(px, py, pz, pad, ulp):
+    """:func:`ray_delta` with the grid's pad as a scalar (no branch: a loop of it vectorises)."""
     m = max(abs(px), abs(py), abs(pz))
-    return 32.0 * ulp * (m + 2.0) <= geo[_PAD]
+    return 32.0 * ulp * (m + 2.0) <= pad
 
 
 @njit(cache=CACHE, inline="always", error_model=ERRORS)
@@ -289,7 +295,7 @@ def under_no_shadow(px, py, pz, dx, dy, dz, geo, dims, ulp):
     same decision :func:`blocked_in` makes first; module docstring), for any number of
     boxes."""
     pad, ax, ay, bx, by = map_bounds(geo)
-    return dims[_MAP] == MAP_ON and lit_by_map(px, py, pz, dx, dy, dz, pad, ax, ay, bx, by, ulp)
+    return map_on(dims) and lit_by_map(px, py, pz, dx, dy, dz, pad, ax, ay, bx, by, ulp)
 
 
 @njit(cache=CACHE, inline="always", error_model=ERRORS)
@@ -299,8 +305,7 @@ def lit_by_map(px, py, pz, dx, dy, dz, pad, ax, ay, bx, by, ulp):
     tests joined by ``&`` and ``|``) and of scalars only, so a loop of it vectorises; where
     a term is undefined (the light level with P: a division by zero) a test it feeds is
     false, as it is not reached in the branching form."""
-    m = max(abs(px), abs(py), abs(pz))
-    near = 32.0 * ulp * (m + 2.0) <= pad          # ray_delta
+    near = delta_within(px, py, pz, pad, ulp)
     zpz = np.float64(pz)
     ez = np.float64(dz)
     s = -zpz / ez
@@ -442,7 +447,7 @@ def blocked_in(px, py, pz, dx, dy, dz, own, ground, lo, hi, t_min, t_max, geo, d
     arguments, for a grid of more than BRUTE_MAX boxes."""
     if not ray_delta(px, py, pz, geo, ulp):
         return test_all(px, py, pz, dx, dy, dz, own, lo, hi, t_min, t_max)
-    if ground and dims[_MAP] == MAP_ON:
+    if ground and map_on(dims):
         zpz = np.float64(pz)
         if abs(zpz) <= 0.25 * geo[_PAD] and np.float64(dz) > 0.0:
             # where the ray's line meets z = 0
