@@ -18,6 +18,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from . import buffers
 from . import pipeline as pl
 from .constants import (BILINEAR, EXACT, FLAT, IDS, LIGHT_MARKER, NO_SHADOWS, PERSPECTIVE,
                         SHADOW_POLYGONS, SHADOW_RAYS)
@@ -395,7 +396,40 @@ _NO_LIGHT = _frozen(np.zeros(3))
 _NO_LIGHTS = _frozen(np.empty((0, 3)))
 
 
-def _faces(scene: Scene, view: View, w: World, shading: str, limit: float) -> tuple:
+class Workspace:
+    """The memory a frame's set-up carves its arrays from (kernels.setup.take).  A scene of
+    many cubes asks for megabytes a frame, which the C allocator gives back to the system
+    when they are freed and maps fresh for the next frame (a page fault every 4 KiB); such a
+    frame gets one pooled block (buffers.empty), the same pages every frame, its size the
+    last set-up's need rounded up to a power of two (so the pool's blocks fit again; a frame
+    that needs more gets the excess from the allocator, the next a larger block).  A set-up
+    that needed less than the pool's MIN_BYTES (the allocator serves those from memory it
+    keeps) gets :attr:`NONE`, a workspace without room: every array its own, as a view of a
+    workspace costs a little more to hand back to Python."""
+
+    #: The workspace without room (only its fill level, shared: a fill level is only a hint).
+    NONE = np.zeros(ks.WS_HEAD, np.uint8)
+    _none_level = NONE.view(np.int64)
+    #: Bytes the last set-up asked for.
+    need = 0
+
+    @classmethod
+    def lend(cls) -> np.ndarray:
+        if cls.need < buffers.MIN_BYTES:
+            cls._none_level[0] = ks.WS_HEAD
+            return cls.NONE
+        ws = buffers.empty((1 << (cls.need - 1).bit_length(),), np.uint8)
+        ws.view(np.int64)[0] = ks.WS_HEAD
+        return ws
+
+    @classmethod
+    def fit(cls, ws: np.ndarray) -> None:
+        """Note what ws was asked for (its fill level), for the next frame's workspace."""
+        cls.need = int((cls._none_level if ws is cls.NONE else ws.view(np.int64))[0])
+
+
+def _faces(scene: Scene, view: View, w: World, shading: str, limit: float,
+           ws: np.ndarray) -> tuple:
     """The visible cube faces (nearest cube first) and the ground, packed for the raster
     kernel with the diffuse values `shading` needs (kernels.setup.setup_faces)."""
     ground = w.ground_quad if view.eye[2] > 0 else _NO_GROUND
@@ -403,7 +437,8 @@ def _faces(scene: Scene, view: View, w: World, shading: str, limit: float) -> tu
         return _NO_FACES
     Ps = w.Ps
     code = 0 if Ps is None else {"bilinear": 1, "perspective": 1, "flat": 2}.get(shading, 0)
-    return ks.setup_faces(w.lo, w.hi, w.K, ground, _NO_LIGHT if Ps is None else Ps, code, limit, view)
+    return ks.setup_faces(ws, w.lo, w.hi, w.K, ground, _NO_LIGHT if Ps is None else Ps, code, limit,
+                          view)
 
 
 #: setup_faces's answer for no faces.
@@ -412,7 +447,7 @@ _NO_FACES = (_NONE, _NONE, np.zeros(1, np.int64), np.empty(0, np.int64), np.empt
 _EMPTY_OUTLINES = Outlines(_NONE, _NONE, np.zeros(1, np.int64), np.empty(0, np.int64), np.empty(0, np.int64))
 
 
-def _shadows(scene: Scene, view: View, w: World) -> Outlines | None:
+def _shadows(scene: Scene, view: View, w: World, ws: np.ndarray) -> Outlines | None:
     """Each cube's shadow polygon on the ground (pipeline.ground_shadow_polygon), projected:
     the outlines the shadow fill needs; None when there are none."""
     g, light = scene.ground, scene.light
@@ -421,7 +456,7 @@ def _shadows(scene: Scene, view: View, w: World) -> Outlines | None:
     pw, counts = w.shadow_polygons
     if not len(counts):
         return None
-    out = Outlines(*ks.setup_outlines(pw, counts, counts, view))
+    out = Outlines(*ks.setup_outlines(ws, pw, counts, counts, view))
     return out if len(out.r0) else None
 
 
@@ -526,12 +561,16 @@ def build(scene: Scene, shading: str = "bilinear", precision=np.float64, shadows
     # pixel centre, so it is left out rather than handed over as inf (float64: non-finite)
     limit = FLOAT32_LIMIT if ft is np.float32 else math.inf
     view = View(cam.R, cam.t, cam.eye, near, float(cam.D), float(cam.scale), int(W), int(H))
+    ws = Workspace.lend()
     (vx, vy, start, r0, r1, plane, poly_id, refl, vI, vIz, pscale, value,
-     n_dot_r) = _faces(scene, view, w, shading, limit)
+     n_dot_r) = _faces(scene, view, w, shading, limit, ws)
     lit = w.Ps is not None
     mode = MODES[shading] if lit else IDS
     polygon_shadows = shadows == "polygon"
-    sh = _shadows(scene, view, w) if polygon_shadows and lit and len(r0) else None
+    sh = _shadows(scene, view, w, ws) if polygon_shadows and lit and len(r0) else None
+    Workspace.fit(ws)
+    if ws is not Workspace.NONE:   # what a Frame keeps, copied: the block goes back with the plan
+        plane, poly_id, refl = plane.copy(), poly_id.copy(), refl.copy()
     shadow_mode = NO_SHADOWS
     if not lit or not len(r0):
         pass

@@ -11,7 +11,7 @@ HERE = Path(__file__).parent
 CHECKED = ["test_raster.py", "test_lines.py", "test_demo_and_frame.py", "test_exact_vs_reference.py",
            "test_extremes.py",
            # the compiled set-up, the shadow rays' grid and the row scheme of every kernel
-           "test_setup.py", "test_shadowgrid.py", "test_rows.py",
+           "test_setup.py", "test_workspace.py", "test_shadowgrid.py", "test_rows.py",
            # the link's Numba code: dirty rectangles and packet planning, qoi565 coding, the
            # device and the ST7735 model
            "hw/test_hw_planning.py", "hw/test_hw_device.py", "hw/test_hw_st7735.py"]

@@ -24,7 +24,9 @@ import numpy as np
 from llvmlite import ir
 from numba import njit, types
 from numba.core import cgutils
+from numba.core.imputils import impl_ret_new_ref
 from numba.extending import intrinsic
+from numba.np.arrayobj import _empty_nd_impl, get_itemsize, populate_array
 
 from ..constants import BOX_CORNERS, FACE_CORNERS, FACE_NORMALS, GUARD_BAND, I_LIMIT
 from ._config import CACHE, ERRORS, borrow, helper
@@ -40,6 +42,59 @@ def fma(typingctx, a, b, c):
         fn = cgutils.get_or_insert_function(builder.module, fnty, "llvm.fma.f64")
         return builder.call(fn, args)
     return sig, codegen
+
+
+#: A set-up workspace (the ``ws`` of the per-frame set-up kernels) is a 1-D uint8 array whose
+#: first WS_HEAD bytes hold its fill level, the offset of its first free byte (an int64).
+WS_HEAD = 64
+
+
+@intrinsic
+def take(typingctx, ws, shape, dt):
+    """An uninitialised C-contiguous array of `shape` (a tuple) and element type dt, carved from
+    the workspace ws at its next 64-byte boundary (a view that holds ws), or allocated as
+    np.empty does when ws has no room left; the fill level moves on by its bytes either way,
+    so it counts every request and the host learns what the workspace needed.
+
+    The set-up's arrays (a few per face) come from one workspace the host lends a frame
+    (geometry.Workspace), not each from the allocator: at a thousand cubes they are
+    megabytes a frame, which the C allocator hands back to the system when they are freed
+    and maps fresh for the next frame, a page fault every 4 KiB (~0.5 ms a frame).  Lowered
+    directly: the same in Python (a slice, ``view`` and ``reshape``, or ``np.empty`` of a
+    tuple) compiled for ~2 s of a first frame's start."""
+    ndim = len(shape)
+    retty = types.Array(dt.instance_type, ndim, "C")
+
+    def codegen(context, builder, signature, args):
+        wsty = signature.args[0]
+        src = context.make_array(wsty)(context, builder, value=args[0])
+        shapes = cgutils.unpack_tuple(builder, args[1], ndim)
+        intp = context.get_value_type(types.intp)
+        itemsize = get_itemsize(context, retty)
+        nbytes = intp(itemsize)
+        for n in shapes:
+            nbytes = builder.mul(nbytes, n)
+        level = builder.bitcast(src.data, intp.as_pointer())
+        p = builder.and_(builder.add(builder.load(level), intp(63)), intp(-64))
+        e = builder.add(p, nbytes)
+        builder.store(e, level)
+        out = cgutils.alloca_once(builder, context.get_value_type(retty))
+        with builder.if_else(builder.icmp_signed("<=", e, src.nitems), likely=True) as (room, full):
+            with room:
+                view = context.make_array(retty)(context, builder)
+                strides = [intp(itemsize)]
+                for n in reversed(shapes[1:]):
+                    strides.append(builder.mul(strides[-1], n))
+                data = builder.bitcast(builder.gep(src.data, [p]),
+                                       context.get_data_type(retty.dtype).as_pointer())
+                populate_array(view, data=data, shape=shapes, strides=tuple(reversed(strides)),
+                               itemsize=itemsize, meminfo=src.meminfo)
+                context.nrt.incref(builder, wsty, args[0])   # the view holds ws
+                builder.store(view._getvalue(), out)
+            with full:
+                builder.store(_empty_nd_impl(context, builder, retty, shapes)._getvalue(), out)
+        return impl_ret_new_ref(context, builder, retty, builder.load(out))
+    return retty(ws, shape, dt), codegen
 
 
 @helper()
@@ -101,15 +156,15 @@ def diffuse_factor(px, py, pz, nx, ny, nz, Ps):
 
 
 @helper()
-def stable_order(key):
+def stable_order(ws, key):
     """The indices that sort key (1-D, no NaN) ascending, equal keys in index order: what
     ``np.argsort(key, kind="stable")`` gives, by a bottom-up merge sort (Numba's own
     compiles for about a second of a cold start)."""
     n = len(key)
-    a = np.empty(n, np.int64)
+    a = take(ws, (n,), np.int64)
     for i in range(n):
         a[i] = i
-    b = np.empty(n, np.int64)
+    b = take(ws, (n,), np.int64)
     w = 1
     while w < n:
         for lo in range(0, n, 2 * w):
@@ -180,8 +235,8 @@ def _bounds(uv, n):
     return u0, v0, u1, v1
 
 
-def project_polygons(pv: np.ndarray, counts: np.ndarray, groups: np.ndarray, va: np.ndarray,
-                     near: float, D: float, s: float, W: int, H: int) -> tuple:
+def project_polygons(ws: np.ndarray, pv: np.ndarray, counts: np.ndarray, groups: np.ndarray,
+                     va: np.ndarray, near: float, D: float, s: float, W: int, H: int) -> tuple:
     """Near-plane clipping, projection, the screen test and guard-band clipping of m convex
     polygons in viewer coordinates (polygon i is pv[i, :counts[i]] with one per-vertex
     attribute va[i, :counts[i]], linear in viewer space; na = va.shape[2] is 0 or 1).
@@ -194,22 +249,23 @@ def project_polygons(pv: np.ndarray, counts: np.ndarray, groups: np.ndarray, va:
 
     Clipping is a kernel of its own (project_clipped), run, and compiled, only when some
     polygon on the screen needs it; a frame that needs none (most frames, and the demo) is
-    projected by project_plain, in index order: the order above when no polygon is clipped."""
-    zmin, uvb, clip = screen_bounds(pv, counts, near, D, s, W, H)
+    projected by project_plain, in index order: the order above when no polygon is clipped.
+    The arrays come from the workspace ws (take)."""
+    zmin, uvb, clip = screen_bounds(ws, pv, counts, near, D, s, W, H)
     if clip:
-        return project_clipped(pv, counts, groups, va, near, D, s, W, H, zmin, uvb)
-    return project_plain(pv, counts, va, D, s, W, H, uvb)
+        return project_clipped(ws, pv, counts, groups, va, near, D, s, W, H, zmin, uvb)
+    return project_plain(ws, pv, counts, va, D, s, W, H, uvb)
 
 
 @njit(cache=CACHE, error_model=ERRORS)
-def screen_bounds(pv, counts, near, D, s, W, H):
+def screen_bounds(ws, pv, counts, near, D, s, W, H):
     """For project_polygons: each polygon's nearest z_v (zmin), the screen bounds (u0, v0,
     u1, v1) of those in front of the near plane (uvb) and whether any polygon needs clipping
     (cut by the near plane, or on the screen and reaching past the guard band)."""
     m = pv.shape[0]
     g = GUARD_BAND * max(W, H)
-    zmin = np.empty(m)
-    uvb = np.empty((m, 4))
+    zmin = take(ws, (m,), np.float64)
+    uvb = take(ws, (m, 4), np.float64)
     clip = False
     for i in range(m):
         z = pv[i, 0, 2]
@@ -236,7 +292,7 @@ def screen_bounds(pv, counts, near, D, s, W, H):
 
 
 @njit(cache=CACHE, error_model=ERRORS)
-def project_plain(pv, counts, va, D, s, W, H, uvb):
+def project_plain(ws, pv, counts, va, D, s, W, H, uvb):
     """project_polygons for polygons of which none needs clipping: those on the screen,
     projected, in index order."""
     m = pv.shape[0]
@@ -244,11 +300,11 @@ def project_plain(pv, counts, va, D, s, W, H, uvb):
     nv = 0
     for i in range(m):
         nv += counts[i]
-    out_uv = np.empty((nv, 2))
-    out_at = np.empty((nv, 3))
-    start = np.empty(m + 1, np.int64)
+    out_uv = take(ws, (nv, 2), np.float64)
+    out_at = take(ws, (nv, 3), np.float64)
+    start = take(ws, (m + 1,), np.int64)
     start[0] = 0
-    src = np.empty(m, np.int64)
+    src = take(ws, (m,), np.int64)
     n_out = 0
     nv = 0
     for i in range(m):
@@ -267,7 +323,7 @@ def project_plain(pv, counts, va, D, s, W, H, uvb):
 
 
 @njit(cache=CACHE, error_model=ERRORS)
-def project_clipped(pv, counts, groups, va, near, D, s, W, H, zmin, uvb):
+def project_clipped(ws, pv, counts, groups, va, near, D, s, W, H, zmin, uvb):
     """project_polygons with near-plane and guard-band clipping (zmin, uvb: screen_bounds)."""
     m = pv.shape[0]
     kmax = pv.shape[1]
@@ -275,11 +331,11 @@ def project_clipped(pv, counts, groups, va, near, D, s, W, H, zmin, uvb):
     na = va.shape[2]
     g = GUARD_BAND * max(W, H)
     box = (-g, -g, W + g, H + g)
-    out_uv = np.empty((m * cap, 2))
-    out_at = np.empty((m * cap, 3))
-    start = np.empty(m + 1, np.int64)
+    out_uv = take(ws, (m * cap, 2), np.float64)
+    out_at = take(ws, (m * cap, 3), np.float64)
+    start = take(ws, (m + 1,), np.int64)
     start[0] = 0
-    src = np.empty(m, np.int64)
+    src = take(ws, (m,), np.int64)
     P = np.empty((cap, 3))
     A = np.empty((cap, na))
     Q = np.empty((cap, 3))
@@ -372,12 +428,12 @@ def project_clipped(pv, counts, groups, va, near, D, s, W, H, zmin, uvb):
 
 
 @njit(cache=CACHE, error_model=ERRORS)
-def _rows(vy, start, H):
+def _rows(ws, vy, start, H):
     """The row range r0:r1 each polygon may cover: rows whose centres lie in [min v, max v]
     (vy: the vertices' v), clipped to the screen (pipeline's fill rule)."""
     n = len(start) - 1
-    r0 = np.empty(n, np.int64)
-    r1 = np.empty(n, np.int64)
+    r0 = take(ws, (n,), np.int64)
+    r1 = take(ws, (n,), np.int64)
     for f in range(n):
         lo = hi = vy[start[f]]
         for i in range(start[f] + 1, start[f + 1]):
@@ -388,36 +444,49 @@ def _rows(vy, start, H):
     return r0, r1
 
 
-def setup_outlines(pw: np.ndarray, counts: np.ndarray, groups: np.ndarray, view) -> tuple:
+def setup_outlines(ws: np.ndarray, pw: np.ndarray, counts: np.ndarray, groups: np.ndarray,
+                   view) -> tuple:
     """The shadow polygons on the ground (world polygons pw[i, :counts[i]], grouped by
     groups) seen through ``view`` (geometry.View), projected and clipped: (vx, vy, start,
-    r0, r1) for the shadow fill."""
-    pv = outlines_in_view(pw, counts, view.R, view.t)
+    r0, r1) for the shadow fill, in the workspace ws (take)."""
+    pv = outlines_in_view(ws, pw, counts, view.R, view.t)
     # counts and groups copied: the host's are read-only, and the projection kernels are
     # compiled for the writable arrays setup_faces passes (one build each, not two)
-    uv, at, start, src = project_polygons(pv, counts.copy(), groups.copy(),
+    uv, at, start, src = project_polygons(ws, pv, counts.copy(), groups.copy(),
                                           np.empty((pw.shape[0], pw.shape[1], 0)), view.near,
                                           view.D, view.scale, view.W, view.H)
-    vx = np.ascontiguousarray(uv[:, 0])
-    vy = np.ascontiguousarray(uv[:, 1])
-    r0, r1 = _rows(vy, start, view.H)
+    vx, vy, r0, r1 = _outline_rows(ws, uv, start, view.H)
     return vx, vy, start, r0, r1
 
 
 @njit(cache=CACHE, error_model=ERRORS)
-def outlines_in_view(pw, counts, R, t):
+def _outline_rows(ws, uv, start, H):
+    """The projected outlines' u and v, each an array of its own (in ws), and their row
+    ranges (_rows)."""
+    n = uv.shape[0]
+    vx = take(ws, (n,), np.float64)
+    vy = take(ws, (n,), np.float64)
+    for i in range(n):
+        vx[i] = uv[i, 0]
+        vy[i] = uv[i, 1]
+    r0, r1 = _rows(ws, vy, start, H)
+    return vx, vy, r0, r1
+
+
+@njit(cache=CACHE, error_model=ERRORS)
+def outlines_in_view(ws, pw, counts, R, t):
     """The world polygons pw[i, :counts[i]] in viewer coordinates (setup_outlines)."""
     pw, counts, R, t = borrow((pw, counts, R, t))
     m, kmax = pw.shape[0], pw.shape[1]
-    pv = np.empty((m, kmax, 3))
+    pv = take(ws, (m, kmax, 3), np.float64)
     for i in range(m):
         for k in range(counts[i]):
             pv[i, k, 0], pv[i, k, 1], pv[i, k, 2] = viewer(R, t, pw[i, k, 0], pw[i, k, 1], pw[i, k, 2])
     return pv
 
 
-def setup_faces(lo: np.ndarray, hi: np.ndarray, K: np.ndarray, ground: np.ndarray, Ps: np.ndarray,
-                shading: int, limit: float, view) -> tuple:
+def setup_faces(ws: np.ndarray, lo: np.ndarray, hi: np.ndarray, K: np.ndarray, ground: np.ndarray,
+                Ps: np.ndarray, shading: int, limit: float, view) -> tuple:
     """The visible faces of the boxes [lo, hi] (n, 3) (reflectivity K by id), nearest box
     first, then the ground quad ground (g, 4, 3), g = 0 or 1, seen through ``view``
     (geometry.View), as packed screen polygons.
@@ -430,17 +499,17 @@ def setup_faces(lo: np.ndarray, hi: np.ndarray, K: np.ndarray, ground: np.ndarra
     the polygons (see rasterjit.kernels.raster), the reflectivity of each, the corner
     factors (I, I/z_v times pscale), pscale = the z_v of each polygon's nearest vertex, the
     centre factor and n . (P_s - corner) (exact shading).  Three stages: faces_in_view,
-    project_polygons, pack_faces."""
-    pw, nrm, ids, pv, counts, groups, va, centre = faces_in_view(lo, hi, ground, Ps, shading,
+    project_polygons, pack_faces; their arrays come from the workspace ws (take)."""
+    pw, nrm, ids, pv, counts, groups, va, centre = faces_in_view(ws, lo, hi, ground, Ps, shading,
                                                                  view.R, view.t, view.eye)
-    uv, at, start, src = project_polygons(pv, counts, groups, va, view.near, view.D, view.scale,
-                                          view.W, view.H)
-    return pack_faces(uv, at, start, src, pw, nrm, ids, K, Ps, centre, limit, view.R, view.t,
+    uv, at, start, src = project_polygons(ws, pv, counts, groups, va, view.near, view.D,
+                                          view.scale, view.W, view.H)
+    return pack_faces(ws, uv, at, start, src, pw, nrm, ids, K, Ps, centre, limit, view.R, view.t,
                       view.D, view.scale, view.W, view.H)
 
 
 @njit(cache=CACHE, error_model=ERRORS)
-def faces_in_view(lo, hi, ground, Ps, shading, R, t, eye):
+def faces_in_view(ws, lo, hi, ground, Ps, shading, R, t, eye):
     """setup_faces's first stage: the front faces of the boxes (nearest box first) and the
     ground as world quads pw (m, 4, 3) with their normals nrm and ids, in viewer coordinates
     pv, with counts (all 4), groups (all 0), the corner factors va (m, 4, 1) and the centre
@@ -449,17 +518,17 @@ def faces_in_view(lo, hi, ground, Ps, shading, R, t, eye):
     nb = lo.shape[0]
     ng = ground.shape[0]
     # the boxes by distance from the eye to the box (stable: the scene's order on ties)
-    d2 = np.empty(nb)
+    d2 = take(ws, (nb,), np.float64)
     for b in range(nb):
         gx = max(max(lo[b, 0] - eye[0], 0.0), eye[0] - hi[b, 0])
         gy = max(max(lo[b, 1] - eye[1], 0.0), eye[1] - hi[b, 1])
         gz = max(max(lo[b, 2] - eye[2], 0.0), eye[2] - hi[b, 2])
         d2[b] = gx * gx + gy * gy + gz * gz
-    order = stable_order(d2)
+    order = stable_order(ws, d2)
     cap = 6 * nb + ng
-    pw = np.empty((cap, 4, 3))
-    nrm = np.empty((cap, 3))
-    ids = np.empty(cap, np.int64)
+    pw = take(ws, (cap, 4, 3), np.float64)
+    nrm = take(ws, (cap, 3), np.float64)
+    ids = take(ws, (cap,), np.int64)
     verts = np.empty((8, 3))
     m = 0
     for b in order:
@@ -486,11 +555,11 @@ def faces_in_view(lo, hi, ground, Ps, shading, R, t, eye):
         nrm[m, 0], nrm[m, 1], nrm[m, 2] = 0.0, 0.0, 1.0
         ids[m] = 0
         m += 1
-    counts = np.empty(m, np.int64)
-    groups = np.empty(m, np.int64)
-    va = np.empty((m, 4, 1))
-    centre = np.empty(m)
-    pv = np.empty((m, 4, 3))
+    counts = take(ws, (m,), np.int64)
+    groups = take(ws, (m,), np.int64)
+    va = take(ws, (m, 4, 1), np.float64)
+    centre = take(ws, (m,), np.float64)
+    pv = take(ws, (m, 4, 3), np.float64)
     for i in range(m):
         counts[i] = 4
         groups[i] = 0
@@ -511,7 +580,7 @@ def faces_in_view(lo, hi, ground, Ps, shading, R, t, eye):
 
 
 @njit(cache=CACHE, error_model=ERRORS)
-def pack_faces(uv, at, start, src, pw, nrm, ids, K, Ps, centre, limit, R, t, D, s, W, H):
+def pack_faces(ws, uv, at, start, src, pw, nrm, ids, K, Ps, centre, limit, R, t, D, s, W, H):
     """setup_faces's last stage: the depth plane of every projected polygon, the edge-on
     ones left out, packed with their diffuse values (see setup_faces)."""
     uv, at, start, src, pw, nrm, ids, K, Ps, centre, R, t = (
@@ -521,8 +590,8 @@ def pack_faces(uv, at, start, src, pw, nrm, ids, K, Ps, centre, limit, R, t, D, 
     # single point when there is one polygon, as the host's matrix product does)
     single = n == 1
     sD = s * D
-    plane = np.empty((n, 3))
-    keep = np.empty(n, np.bool_)
+    plane = take(ws, (n, 3), np.float64)
+    keep = take(ws, (n,), np.bool_)
     kept = 0
     for f in range(n):
         i = src[f]
@@ -544,18 +613,18 @@ def pack_faces(uv, at, start, src, pw, nrm, ids, K, Ps, centre, limit, R, t, D, 
     for f in range(n):
         if keep[f]:
             nv_kept += start[f + 1] - start[f]
-    vx = np.empty(nv_kept)
-    vy = np.empty(nv_kept)
-    vI = np.empty(nv_kept)
-    vIz = np.empty(nv_kept)
-    kstart = np.empty(kept + 1, np.int64)
+    vx = take(ws, (nv_kept,), np.float64)
+    vy = take(ws, (nv_kept,), np.float64)
+    vI = take(ws, (nv_kept,), np.float64)
+    vIz = take(ws, (nv_kept,), np.float64)
+    kstart = take(ws, (kept + 1,), np.int64)
     kstart[0] = 0
-    kplane = np.empty((kept, 3))
-    poly_id = np.empty(kept, np.int64)
-    refl = np.empty((kept, 3))
-    pscale = np.empty(kept)
-    value = np.empty(kept)
-    n_dot_r = np.empty(kept)
+    kplane = take(ws, (kept, 3), np.float64)
+    poly_id = take(ws, (kept,), np.int64)
+    refl = take(ws, (kept, 3), np.float64)
+    pscale = take(ws, (kept,), np.float64)
+    value = take(ws, (kept,), np.float64)
+    n_dot_r = take(ws, (kept,), np.float64)
     o = 0
     v = 0
     for f in range(n):
@@ -581,7 +650,7 @@ def pack_faces(uv, at, start, src, pw, nrm, ids, K, Ps, centre, limit, R, t, D, 
         n_dot_r[o] = (nrm[i, 0] * (Ps[0] - pw[i, 0, 0]) + nrm[i, 1] * (Ps[1] - pw[i, 0, 1])
                       + nrm[i, 2] * (Ps[2] - pw[i, 0, 2]))
         o += 1
-    r0, r1 = _rows(vy, kstart, H)
+    r0, r1 = _rows(ws, vy, kstart, H)
     return vx, vy, kstart, r0, r1, kplane, poly_id, refl, vI, vIz, pscale, value, n_dot_r
 
 
