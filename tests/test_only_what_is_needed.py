@@ -25,16 +25,19 @@ ROOT = Path(__file__).resolve().parent.parent
 SHADING_STAGES = {"raster_flat", "raster_gouraud", "raster_exact"}
 SHADOW_STAGES = {"fill_shadow", "shadow_rays"}
 POST_KERNELS = {"to_levels", "resolve"}
-#: The compiled set-up's stages (rasterjit.kernels.setup): faces, shadow outlines, segments.
-SETUP_KERNELS = {"faces_in_view", "project_plain", "pack_faces", "outlines_in_view", "setup_segments"}
+#: The compiled set-up's stages (rasterjit.kernels.setup): faces, shadow outlines, segments
+#: (the kernels and the stage helpers they call).
+SETUP_KERNELS = {"faces_plain", "faces_in_view", "project_plain", "pack_faces", "outlines_plain",
+                 "outlines_in_view", "setup_segments"}
 #: The set-up's stage kernels that are not in rasterjit.kernels' namespace, which the probe
 #: reports too: the face and outline stages, the projection with and without clipping, the
 #: shadow hulls' kernels.
-SETUP_STAGES = ("faces_in_view", "screen_bounds", "project_plain", "project_clipped", "pack_faces",
+SETUP_STAGES = ("faces_plain", "faces_clipped", "faces_in_view", "screen_bounds", "project_plain",
+                "project_clipped", "pack_faces", "outlines_plain", "outlines_clipped",
                 "outlines_in_view", "_hulls_below", "_hulls_general", "_pack_hulls")
 #: What a scene compiles only when it needs it: clipping at the near plane or the guard band,
 #: the shadow of a cube reaching the light's height.
-COLD_PATHS = {"project_clipped", "_hulls_general"}
+COLD_PATHS = {"faces_clipped", "project_clipped", "_hulls_general"}
 
 #: Runs in a fresh interpreter: renders the scene given as JSON (a scene dict of the TOML
 #: schema plus render() options) and prints the compiled signatures of every kernel.
@@ -128,12 +131,13 @@ def test_a_scene_without_light_runs_no_shading_shadow_or_post_kernel(tmp_path):
         assert not set(stages) & (SHADING_STAGES | SHADOW_STAGES)
         assert "draw_lines" not in got and "draw_lines_wu" not in got
         # only the faces' set-up, the visibility pass and at most the frame's arrays
-        assert {"faces_in_view", "pack_faces"} <= got, sig
-        assert not got & {"outlines_in_view", "setup_segments", "_hulls_below"}, sig
+        assert {"faces_plain", "faces_in_view", "pack_faces"} <= got, sig
+        assert not got & {"outlines_plain", "outlines_in_view", "setup_segments", "_hulls_below"}, sig
         # (fitted without the light, the scene is drawn larger: the ground reaches past the
         # guard band and is clipped)
-        assert got <= {"faces_in_view", "screen_bounds", "project_plain", "project_clipped",
-                       "pack_faces", "rasterize", "finish", "ids_of"}, sig
+        assert got <= {"faces_plain", "faces_clipped", "faces_in_view", "screen_bounds",
+                       "project_plain", "project_clipped", "pack_faces", "rasterize", "finish",
+                       "ids_of"}, sig
         assert stages == ["raster_ids"]
 
 
@@ -157,6 +161,7 @@ def test_clipping_and_a_light_level_with_a_cube_compile_their_paths(tmp_path):
              "cube": [{"corner": [0, 0, 10], "size": 100}]}
     sig, stages = compiled(tmp_path, scene)
     assert COLD_PATHS <= used(sig) and sig["project_clipped"] == 1 and sig["_hulls_general"] == 1, sig
+    assert sig["project_plain"] == 1, sig   # the plain and clipped set-ups share their stages' builds
     assert "fill_shadow" in stages
 
 

@@ -235,33 +235,25 @@ def _bounds(uv, n):
     return u0, v0, u1, v1
 
 
-def project_polygons(ws: np.ndarray, pv: np.ndarray, counts: np.ndarray, groups: np.ndarray,
-                     va: np.ndarray, near: float, D: float, s: float, W: int, H: int) -> tuple:
-    """Near-plane clipping, projection, the screen test and guard-band clipping of m convex
-    polygons in viewer coordinates (polygon i is pv[i, :counts[i]] with one per-vertex
-    attribute va[i, :counts[i]], linear in viewer space; na = va.shape[2] is 0 or 1).
-
-    The survivors come group by group (groups nondecreasing), and inside a group: the ones
-    cut by the near plane, then those reaching past the guard band, then the rest, each in
-    index order (the host set-up's order, which decides depth ties).  Returns (uv (nv, 2),
-    attrs (nv, 3): the attribute I, I/z_v and 1/z_v at each vertex (linear on the screen),
-    start (n + 1,), src (n,): the input polygon of each output polygon).
-
-    Clipping is a kernel of its own (project_clipped), run, and compiled, only when some
-    polygon on the screen needs it; a frame that needs none (most frames, and the demo) is
-    projected by project_plain, in index order: the order above when no polygon is clipped.
-    The arrays come from the workspace ws (take)."""
-    zmin, uvb, clip = screen_bounds(ws, pv, counts, near, D, s, W, H)
-    if clip:
-        return project_clipped(ws, pv, counts, groups, va, near, D, s, W, H, zmin, uvb)
-    return project_plain(ws, pv, counts, va, D, s, W, H, uvb)
+# The projection: near-plane clipping, projection, the screen test and guard-band clipping of
+# m convex polygons in viewer coordinates (polygon i is pv[i, :counts[i]] with one per-vertex
+# attribute va[i, :counts[i]], linear in viewer space; na = va.shape[2] is 0 or 1), in two
+# stages: screen_bounds, then project_plain, or project_clipped when screen_bounds says some
+# polygon needs clipping.  The survivors come group by group (groups nondecreasing), and inside
+# a group: the ones cut by the near plane, then those reaching past the guard band, then the
+# rest, each in index order (the host set-up's order, which decides depth ties); with no
+# polygon clipped that is index order, project_plain's.  Both return (uv (nv, 2), attrs (nv, 3):
+# the attribute I, I/z_v and 1/z_v at each vertex (linear on the screen), start (n + 1,), src
+# (n,): the input polygon of each output polygon).  Clipping is compiled only into the set-up
+# of frames that need it (faces_clipped, outlines_clipped); most frames, and the demo, need none.
 
 
-@njit(cache=CACHE, error_model=ERRORS)
+@helper()
 def screen_bounds(ws, pv, counts, near, D, s, W, H):
-    """For project_polygons: each polygon's nearest z_v (zmin), the screen bounds (u0, v0,
-    u1, v1) of those in front of the near plane (uvb) and whether any polygon needs clipping
-    (cut by the near plane, or on the screen and reaching past the guard band)."""
+    """The projection's first stage (above): each polygon's nearest z_v (zmin), the screen
+    bounds (u0, v0, u1, v1) of those in front of the near plane (uvb) and whether any
+    polygon needs clipping (cut by the near plane, or on the screen and reaching past the
+    guard band)."""
     m = pv.shape[0]
     g = GUARD_BAND * max(W, H)
     zmin = take(ws, (m,), np.float64)
@@ -291,9 +283,9 @@ def screen_bounds(ws, pv, counts, near, D, s, W, H):
     return zmin, uvb, clip
 
 
-@njit(cache=CACHE, error_model=ERRORS)
+@helper()
 def project_plain(ws, pv, counts, va, D, s, W, H, uvb):
-    """project_polygons for polygons of which none needs clipping: those on the screen,
+    """The projection (above) of polygons of which none needs clipping: those on the screen,
     projected, in index order."""
     m = pv.shape[0]
     na = va.shape[2]
@@ -322,9 +314,10 @@ def project_plain(ws, pv, counts, va, D, s, W, H, uvb):
     return out_uv[:nv], out_at[:nv], start[:n_out + 1], src[:n_out]
 
 
-@njit(cache=CACHE, error_model=ERRORS)
+@helper()
 def project_clipped(ws, pv, counts, groups, va, near, D, s, W, H, zmin, uvb):
-    """project_polygons with near-plane and guard-band clipping (zmin, uvb: screen_bounds)."""
+    """The projection (above) with near-plane and guard-band clipping (zmin, uvb:
+    screen_bounds)."""
     m = pv.shape[0]
     kmax = pv.shape[1]
     cap = kmax + 5                      # the near plane adds a vertex, each of 4 sides one more
@@ -427,7 +420,7 @@ def project_clipped(ws, pv, counts, groups, va, near, D, s, W, H, zmin, uvb):
     return out_uv[:nv], out_at[:nv], start[:n_out + 1], src[:n_out]
 
 
-@njit(cache=CACHE, error_model=ERRORS)
+@helper()
 def _rows(ws, vy, start, H):
     """The row range r0:r1 each polygon may cover: rows whose centres lie in [min v, max v]
     (vy: the vertices' v), clipped to the screen (pipeline's fill rule)."""
@@ -448,18 +441,53 @@ def setup_outlines(ws: np.ndarray, pw: np.ndarray, counts: np.ndarray, groups: n
                    view) -> tuple:
     """The shadow polygons on the ground (world polygons pw[i, :counts[i]], grouped by
     groups) seen through ``view`` (geometry.View), projected and clipped: (vx, vy, start,
-    r0, r1) for the shadow fill, in the workspace ws (take)."""
-    pv = outlines_in_view(ws, pw, counts, view.R, view.t)
-    # counts and groups copied: the host's are read-only, and the projection kernels are
-    # compiled for the writable arrays setup_faces passes (one build each, not two)
-    uv, at, start, src = project_polygons(ws, pv, counts.copy(), groups.copy(),
-                                          np.empty((pw.shape[0], pw.shape[1], 0)), view.near,
-                                          view.D, view.scale, view.W, view.H)
+    r0, r1) for the shadow fill, in the workspace ws (take).  One compiled call,
+    outlines_plain, when no outline needs clipping; outlines_clipped when some does."""
+    done, out = outlines_plain(ws, pw, counts, view)
+    return out if done else outlines_clipped(ws, pw, counts, groups, view)
+
+
+@njit(cache=CACHE, error_model=ERRORS)
+def outlines_plain(ws, pw, counts, view):
+    """setup_outlines for a frame in which no outline needs clipping: (True, the outlines);
+    (False, no outlines) when some does (screen_bounds)."""
+    pv, cw, va = _outlines_in_view(ws, pw, counts, view)
+    zmin, uvb, clip = screen_bounds(ws, pv, cw, view.near, view.D, view.scale, view.W, view.H)
+    m = 0 if clip else pv.shape[0]
+    uv, at, start, src = project_plain(ws, pv[:m], cw[:m], va[:m], view.D, view.scale, view.W,
+                                       view.H, uvb[:m])
+    vx, vy, r0, r1 = _outline_rows(ws, uv, start, view.H)
+    return not clip, (vx, vy, start, r0, r1)
+
+
+@njit(cache=CACHE, error_model=ERRORS)
+def outlines_clipped(ws, pw, counts, groups, view):
+    """setup_outlines with near-plane and guard-band clipping (project_clipped; compiled only
+    for the frames that need it)."""
+    pv, cw, va = _outlines_in_view(ws, pw, counts, view)
+    gw = take(ws, (len(groups),), np.int64)
+    for i in range(len(groups)):
+        gw[i] = groups[i]
+    zmin, uvb, clip = screen_bounds(ws, pv, cw, view.near, view.D, view.scale, view.W, view.H)
+    uv, at, start, src = project_clipped(ws, pv, cw, gw, va, view.near, view.D, view.scale,
+                                         view.W, view.H, zmin, uvb)
     vx, vy, r0, r1 = _outline_rows(ws, uv, start, view.H)
     return vx, vy, start, r0, r1
 
 
-@njit(cache=CACHE, error_model=ERRORS)
+@helper()
+def _outlines_in_view(ws, pw, counts, view):
+    """The outlines in viewer coordinates (outlines_in_view), their counts as a writable
+    array and their (absent) vertex attributes, typed as the faces' are: the projection
+    helpers are built once for both."""
+    pv = outlines_in_view(ws, pw, counts, view.R, view.t)
+    cw = take(ws, (len(counts),), np.int64)
+    for i in range(len(counts)):
+        cw[i] = counts[i]
+    return pv, cw, take(ws, (pw.shape[0], pw.shape[1], 0), np.float64)
+
+
+@helper()
 def _outline_rows(ws, uv, start, H):
     """The projected outlines' u and v, each an array of its own (in ws), and their row
     ranges (_rows)."""
@@ -473,7 +501,7 @@ def _outline_rows(ws, uv, start, H):
     return vx, vy, r0, r1
 
 
-@njit(cache=CACHE, error_model=ERRORS)
+@helper()
 def outlines_in_view(ws, pw, counts, R, t):
     """The world polygons pw[i, :counts[i]] in viewer coordinates (setup_outlines)."""
     pw, counts, R, t = borrow((pw, counts, R, t))
@@ -499,16 +527,42 @@ def setup_faces(ws: np.ndarray, lo: np.ndarray, hi: np.ndarray, K: np.ndarray, g
     the polygons (see rasterjit.kernels.raster), the reflectivity of each, the corner
     factors (I, I/z_v times pscale), pscale = the z_v of each polygon's nearest vertex, the
     centre factor and n . (P_s - corner) (exact shading).  Three stages: faces_in_view,
-    project_polygons, pack_faces; their arrays come from the workspace ws (take)."""
-    pw, nrm, ids, pv, counts, groups, va, centre = faces_in_view(ws, lo, hi, ground, Ps, shading,
-                                                                 view.R, view.t, view.eye)
-    uv, at, start, src = project_polygons(ws, pv, counts, groups, va, view.near, view.D,
-                                          view.scale, view.W, view.H)
-    return pack_faces(ws, uv, at, start, src, pw, nrm, ids, K, Ps, centre, limit, view.R, view.t,
-                      view.D, view.scale, view.W, view.H)
+    screen_bounds with project_plain or project_clipped, pack_faces; their arrays come from
+    the workspace ws (take).  One compiled call, faces_plain, when no polygon needs
+    clipping (most frames); faces_clipped when some does (such a frame transforms its faces
+    twice, for the clipping not to be compiled into every frame's set-up).  One call instead
+    of the stages' own from Python: their ~30 arrays are not boxed and unboxed in between."""
+    done, packed = faces_plain(ws, lo, hi, K, ground, Ps, shading, limit, view)
+    return packed if done else faces_clipped(ws, lo, hi, K, ground, Ps, shading, limit, view)
 
 
 @njit(cache=CACHE, error_model=ERRORS)
+def faces_plain(ws, lo, hi, K, ground, Ps, shading, limit, view):
+    """setup_faces for a frame in which no polygon needs clipping: (True, the packed
+    polygons); (False, no polygons) when some does (screen_bounds)."""
+    R, t, near, D, s, W, H = view.R, view.t, view.near, view.D, view.scale, view.W, view.H
+    pw, nrm, ids, pv, counts, groups, va, centre = faces_in_view(ws, lo, hi, ground, Ps, shading,
+                                                                 R, t, view.eye)
+    zmin, uvb, clip = screen_bounds(ws, pv, counts, near, D, s, W, H)
+    m = 0 if clip else pv.shape[0]
+    uv, at, start, src = project_plain(ws, pv[:m], counts[:m], va[:m], D, s, W, H, uvb[:m])
+    return not clip, pack_faces(ws, uv, at, start, src, pw, nrm, ids, K, Ps, centre, limit, R, t,
+                                D, s, W, H)
+
+
+@njit(cache=CACHE, error_model=ERRORS)
+def faces_clipped(ws, lo, hi, K, ground, Ps, shading, limit, view):
+    """setup_faces with near-plane and guard-band clipping (project_clipped; compiled only for
+    the frames that need it)."""
+    R, t, near, D, s, W, H = view.R, view.t, view.near, view.D, view.scale, view.W, view.H
+    pw, nrm, ids, pv, counts, groups, va, centre = faces_in_view(ws, lo, hi, ground, Ps, shading,
+                                                                 R, t, view.eye)
+    zmin, uvb, clip = screen_bounds(ws, pv, counts, near, D, s, W, H)
+    uv, at, start, src = project_clipped(ws, pv, counts, groups, va, near, D, s, W, H, zmin, uvb)
+    return pack_faces(ws, uv, at, start, src, pw, nrm, ids, K, Ps, centre, limit, R, t, D, s, W, H)
+
+
+@helper()
 def faces_in_view(ws, lo, hi, ground, Ps, shading, R, t, eye):
     """setup_faces's first stage: the front faces of the boxes (nearest box first) and the
     ground as world quads pw (m, 4, 3) with their normals nrm and ids, in viewer coordinates
@@ -579,7 +633,7 @@ def faces_in_view(ws, lo, hi, ground, Ps, shading, R, t, eye):
     return pw, nrm, ids, pv, counts, groups, va, centre
 
 
-@njit(cache=CACHE, error_model=ERRORS)
+@helper()
 def pack_faces(ws, uv, at, start, src, pw, nrm, ids, K, Ps, centre, limit, R, t, D, s, W, H):
     """setup_faces's last stage: the depth plane of every projected polygon, the edge-on
     ones left out, packed with their diffuse values (see setup_faces)."""
