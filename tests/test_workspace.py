@@ -113,3 +113,38 @@ def test_a_kept_frame_reads_its_planes_after_later_frames_reused_the_workspace(n
         rj.render(other, shading="exact").intensity
     np.testing.assert_array_equal(lazy.intensity, intensity)
     np.testing.assert_array_equal(lazy.depth, depth)
+
+
+def test_take_carves_aligned_arrays_and_counts_every_request():
+    from numba import njit
+    from numba.core.errors import TypingError
+
+    from rasterjit.kernels.setup import WS_HEAD, take
+
+    @njit
+    def three(ws, n):
+        a = take(ws, (n,), np.float64)
+        b = take(ws, (n, 3), np.int64)
+        c = take(ws, (n,), np.bool_)
+        a[:] = 1.5
+        b[:] = 7
+        c[:] = True
+        return a, b, c
+
+    ws = np.zeros(1024, np.uint8)
+    ws.view(np.int64)[0] = WS_HEAD
+    a, b, c = three(ws, 10)
+    base = ws.ctypes.data
+    offsets = [x.ctypes.data - base for x in (a, b)]
+    assert offsets == [64, 192]                            # 64-byte boundaries after the head
+    assert c.ctypes.data - base == 448 and ws.view(np.int64)[0] == 458   # b ends at 432
+    assert np.shares_memory(c, ws) and (a == 1.5).all() and (b == 7).all() and c.all()
+    del ws                                                 # the views keep the workspace
+    assert (a == 1.5).all() and (b == 7).all()
+    small = np.zeros(256, np.uint8)
+    small.view(np.int64)[0] = WS_HEAD
+    a, b, c = three(small, 10)                             # b and c do not fit: their own
+    assert np.shares_memory(a, small) and not np.shares_memory(b, small)
+    assert not np.shares_memory(c, small) and small.view(np.int64)[0] == 458
+    with pytest.raises(TypingError, match="1-D C-contiguous uint8"):
+        three(np.zeros(128), 1)

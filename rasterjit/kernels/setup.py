@@ -24,6 +24,7 @@ import numpy as np
 from llvmlite import ir
 from numba import njit, types
 from numba.core import cgutils
+from numba.core.errors import TypingError
 from numba.core.imputils import impl_ret_new_ref
 from numba.extending import intrinsic
 from numba.np.arrayobj import _empty_nd_impl, get_itemsize, populate_array
@@ -62,6 +63,9 @@ def take(typingctx, ws, shape, dt):
     and maps fresh for the next frame, a page fault every 4 KiB (~0.5 ms a frame).  Lowered
     directly: the same in Python (a slice, ``view`` and ``reshape``, or ``np.empty`` of a
     tuple) compiled for ~2 s of a first frame's start."""
+    if not (isinstance(ws, types.Array) and ws.dtype == types.uint8 and ws.ndim == 1
+            and ws.layout == "C"):
+        raise TypingError(f"take: the workspace must be a 1-D C-contiguous uint8 array, not {ws}")
     ndim = len(shape)
     retty = types.Array(dt.instance_type, ndim, "C")
 
