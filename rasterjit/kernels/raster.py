@@ -161,7 +161,7 @@ def row_runs(fr, rs, rf, mask):
 
 @helper()
 def shade_row(mode, rs, rf, n_runs, out, yc, vx, vy, start, plane, vI, pscale, value, n_dot_r, sp,
-              ft):
+              spans, ft):
     """The diffuse factor ``shade`` = cos(phi)/|r|^2 (seed eq. 3 without K) of every pixel of
     one row, from the polygon that is visible there (the runs of :func:`row_runs`; ``out``
     is left as it was on background and in mode IDS).
@@ -177,7 +177,9 @@ def shade_row(mode, rs, rf, n_runs, out, yc, vx, vy, start, plane, vI, pscale, v
       ray_v v), cos(phi)/|r|^2 = n.r / |r|^3 with r = P_s - P; n.r is the same on a whole
       plane, so it comes per polygon (n_dot_r[f]): a face edge-on to the light is unlit
       exactly, not by the rounding of each pixel; 0 where the face turns away.
-    The per-polygon set-up is paid once a run.  vI, pscale, value and n_dot_r are sp's
+    The per-polygon set-up is paid once a run; BILINEAR and PERSPECTIVE read the polygon's
+    crossings with the row from ``spans`` = (spf, spi, bin), which the depth test kept
+    (_nearest_polygons, span_of).  vI, pscale, value and n_dot_r are sp's
     arrays, as arguments: the ones a mode does not read are None (geometry.Shading), and
     Numba prunes the branches that test them before typing, so a build holds one mode."""
     eye, light, ray0, ray_u, ray_v = sp.eye, sp.light, sp.ray0, sp.ray_u, sp.ray_v
@@ -218,7 +220,10 @@ def shade_row(mode, rs, rf, n_runs, out, yc, vx, vy, start, plane, vI, pscale, v
                     g = nr / (math.sqrt(d2) * d2)
                     out[c] = g if g < limit else limit
         elif vI is not None:                    # BILINEAR, PERSPECTIVE
-            ok, xl, al, bl, tl, xr, ar, br, tr = row_span(vx, vy, start[f], start[f + 1], yc)
+            spf, spi, bin_ = spans
+            j = span_of(bin_, f)
+            xl, tl, xr, tr = spf[j, 0], spf[j, 1], spf[j, 2], spf[j, 3]
+            al, bl, ar, br = spi[j, 0], spi[j, 1], spi[j, 2], spi[j, 3]
             l0 = vI[al] + tl * (vI[bl] - vI[al])
             d0 = vI[ar] + tr * (vI[br] - vI[ar]) - l0
             inv_w = one / (xr - xl)
@@ -230,6 +235,21 @@ def shade_row(mode, rs, rf, n_runs, out, yc, vx, vy, start, plane, vI, pscale, v
                 t = min(max(t, zero), one)
                 s = one / ((A * xc + B) * ps) if pscale is not None else one
                 out[c] = (l0 + t * d0) * s
+
+
+@njit(cache=CACHE, inline="always", error_model=ERRORS)
+def span_of(bin_, f):
+    """Where polygon f is in a row's bin (bin_rows: its polygons in increasing order), found
+    by bisection: its place in the depth test's span buffers (_nearest_polygons)."""
+    lo = 0
+    hi = len(bin_)
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if bin_[mid] < f:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
 
 
 @helper()
@@ -261,10 +281,14 @@ def bin_rows(r0, r1, H):
 
 
 @helper()
-def _nearest_polygons(fr, izr, row, yc, vx, vy, start, r0, r1, plane, first, items, ft):
+def _nearest_polygons(fr, izr, row, yc, vx, vy, start, r0, r1, plane, first, items, vI, spf, spi,
+                      ft):
     """The depth test of one row: fr[col] = the polygon nearest the eye at the pixel centre
     (largest 1/z_v; the first one drawn on a tie), -1 where none; izr its 1/z_v (0: none).
-    It visits the row's bin (items[first[row]:first[row + 1]], bin_rows), in drawing order."""
+    It visits the row's bin (items[first[row]:first[row + 1]], bin_rows), in drawing order.
+    For the interpolated shadings (vI, the corner values, not None) it keeps each polygon's
+    crossings with the row (row_span's xl, tl, xr, tr and al, bl, ar, br) in spf and spi at
+    its place in the bin, for shade_row (span_of)."""
     W = len(fr)
     half = ft(0.5)
     for col in range(U(W)):
@@ -272,7 +296,16 @@ def _nearest_polygons(fr, izr, row, yc, vx, vy, start, r0, r1, plane, first, ite
         izr[col] = 0.0
     for k in range(first[row], first[row + 1]):
         f = items[k]
-        c0, c1 = span_cols(vx, vy, start, r0, r1, f, row, yc, W)
+        if row < r0[f] or row >= r1[f]:
+            continue
+        ok, xl, al, bl, tl, xr, ar, br, tr = row_span(vx, vy, start[f], start[f + 1], yc)
+        if not ok:
+            continue
+        if vI is not None:
+            j = k - first[row]
+            spf[j, 0], spf[j, 1], spf[j, 2], spf[j, 3] = xl, tl, xr, tr
+            spi[j, 0], spi[j, 1], spi[j, 2], spi[j, 3] = al, bl, ar, br
+        c0, c1 = col_range(xl, xr, W)
         if c0 >= c1:
             continue
         A, B = depth_row(plane, f, yc)
@@ -496,7 +529,9 @@ class Runs(NamedTuple):
 
 class RowBuffers(NamedTuple):
     """Each worker's row buffers (row t of each is worker t's): depth, shade, visible
-    polygon, shadow mask, and the row's runs (starts, polygons, change marks; row_runs)."""
+    polygon, shadow mask, the row's runs (starts, polygons, change marks; row_runs) and the
+    crossings of the row's polygons with it (spf: xl, tl, xr, tr; spi: al, bl, ar, br, at
+    their places in the row's bin; _nearest_polygons)."""
 
     izr: np.ndarray
     shr: np.ndarray
@@ -505,11 +540,13 @@ class RowBuffers(NamedTuple):
     rs: np.ndarray
     rf: np.ndarray
     mk: np.ndarray
+    spf: np.ndarray
+    spi: np.ndarray
 
 
 @helper()
-def _worker_rows(t, nw, face, shadow, shade, runs, polys, mode, sp, shadow_mode, spoly, rays, K,
-                 ft, first, items, sfirst, sitems, bufs):
+def _worker_rows(t, nw, face, shadow, shade, runs, polys, mode, sp, vI, shadow_mode, spoly, rays,
+                 K, ft, first, items, sfirst, sitems, bufs):
     """Rows t, t + nw, ... of :func:`rasterize`; returns their (I_min, I_max).  Every array
     it is handed is borrowed (kernels._config.borrow: the caller holds them), so the
     per-row helpers pay no reference counts."""
@@ -522,11 +559,13 @@ def _worker_rows(t, nw, face, shadow, shade, runs, polys, mode, sp, shadow_mode,
     half = ft(0.5)
     izr, shr, fr, sr, rs, rf, mk = (bufs.izr[t], bufs.shr[t], bufs.fr[t], bufs.sr[t], bufs.rs[t],
                                     bufs.rf[t], bufs.mk[t])
+    spf, spi = bufs.spf[t], bufs.spi[t]
     a = np.inf
     b = -np.inf
     for row in range(t, H, nw):
         yc = ft(row) + half
-        _nearest_polygons(fr, izr, row, yc, vx, vy, start, r0, r1, plane, first, items, ft)
+        _nearest_polygons(fr, izr, row, yc, vx, vy, start, r0, r1, plane, first, items, vI, spf,
+                          spi, ft)
         for col in range(W):
             sr[col] = False
         runs.count[row] = 0
@@ -537,7 +576,8 @@ def _worker_rows(t, nw, face, shadow, shade, runs, polys, mode, sp, shadow_mode,
                 copy_into(runs.start[row], 0, rs, 0, n_runs + 1)
                 copy_into(runs.poly[row], 0, rf, 0, n_runs)
             shade_row(mode, rs, rf, n_runs, shr, yc, vx, vy, start, plane,
-                      sp.vI, sp.pscale, sp.value, sp.n_dot_r, sp, ft)
+                      vI, sp.pscale, sp.value, sp.n_dot_r, sp,
+                      (spf, spi, items[first[row]:first[row + 1]]), ft)
             if shadow_mode == SHADOW_POLYGONS:
                 _shadow_polygons_row(rs, rf, n_runs, shr, sr, row, yc, poly_id, spoly, sfirst, sitems)
             elif rays is not None:
@@ -587,12 +627,17 @@ def rasterize(face, shadow, shade, runs, polys, mode, sp, shadow_mode, spoly, ra
     # each worker's row buffers (a few rows' worth: they stay in cache and never reach
     # malloc's mmap threshold, whose fresh pages cost a fault each), allocated once a call;
     # face and shadow rows are copied out whole
+    nbin = 0            # the most polygons a row's bin holds
+    for row in range(H):
+        nbin = max(nbin, first[row + 1] - first[row])
     bufs = RowBuffers(np.empty((nw, W), ft), np.empty((nw, W), ft), np.empty((nw, W), face.dtype),
                       np.empty((nw, W), np.bool_), np.empty((nw, W + 1), np.int64),
-                      np.empty((nw, W), face.dtype), np.empty((nw, marks_len(W)), np.uint8))
+                      np.empty((nw, W), face.dtype), np.empty((nw, marks_len(W)), np.uint8),
+                      np.empty((nw, nbin, 4), polys.vx.dtype), np.empty((nw, nbin, 4), np.int64))
     for t in prange(nw):
-        lo[t], hi[t] = _worker_rows(t, nw, face, shadow, shade, runs, polys, mode, sp, shadow_mode,
-                                    spoly, rays, K, ft, first, items, sfirst, sitems, bufs)
+        lo[t], hi[t] = _worker_rows(t, nw, face, shadow, shade, runs, polys, mode, sp, sp.vI,
+                                    shadow_mode, spoly, rays, K, ft, first, items, sfirst, sitems,
+                                    bufs)
     a = np.inf
     b = -np.inf
     for t in range(nw):   # a loop: np.min would compile its own kernel (~0.4 s cold)
