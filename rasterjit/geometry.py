@@ -404,8 +404,8 @@ class Workspace:
     last set-up's need rounded up to a power of two (so the pool's blocks fit again; a frame
     that needs more gets the excess from the allocator, the next a larger block).  A set-up
     that needed less than the pool's MIN_BYTES (the allocator serves those from memory it
-    keeps) gets :attr:`NONE`, a workspace without room: every array its own, as a view of a
-    workspace costs a little more to hand back to Python."""
+    keeps) gets :attr:`NONE`, a workspace without room: every array its own, which saves
+    such a frame the lease and the copies a Frame would keep (~3 us at 160 x 128)."""
 
     #: The workspace without room (only its fill level, shared: a fill level is only a hint).
     NONE = np.zeros(ks.WS_HEAD, np.uint8)
