@@ -310,6 +310,14 @@ def test_segment_hits_box_rejection_agrees_with_the_slab_test(ft):
     assert 200 < hits < 3800
 
 
+@njit(error_model="numpy")
+def under_no_shadow(px, py, pz, dx, dy, dz, geo, dims, ulp):
+    """The map's outer test as the raster kernel's ground runs make it (kernels.raster
+    _shadow_rays_row): the map on, and lit_by_map of the grid's bounds."""
+    pad, ax, ay, bx, by = sg.map_bounds(geo)
+    return sg.map_on(dims) and sg.lit_by_map(px, py, pz, dx, dy, dz, pad, ax, ay, bx, by, ulp)
+
+
 @pytest.mark.parametrize("n", [1, 3, sg.BRUTE_MAX])
 def test_under_no_shadow_only_for_lit_ground_points(n):
     """The map's outer test, which scenes of few boxes use before testing every box: a
@@ -324,13 +332,13 @@ def test_under_no_shadow_only_for_lit_ground_points(n):
         x, y = rng.uniform(-1, 1, size=2)
         z = rng.choice([0.0, 1e-7, -1e-7])
         d = L - np.array([x, y, z])
-        if sg.under_no_shadow(x, y, z, d[0], d[1], d[2], geo, dims, F64_ULP):
+        if under_no_shadow(x, y, z, d[0], d[1], d[2], geo, dims, F64_ULP):
             decided += 1
             assert not sg.test_all(x, y, z, d[0], d[1], d[2], -1, lo, hi, 1e-9, 1 - 1e-9)
     assert decided > 200
     # the empty grid decides nothing
     e_geo, e_dims = sg.empty()[:2]
-    assert not sg.under_no_shadow(0.9, 0.9, 0.0, L[0] - 0.9, L[1] - 0.9, L[2], e_geo, e_dims, F64_ULP)
+    assert not under_no_shadow(0.9, 0.9, 0.0, L[0] - 0.9, L[1] - 0.9, L[2], e_geo, e_dims, F64_ULP)
 
 
 @njit(error_model="numpy")
@@ -356,7 +364,7 @@ def _under_no_shadow_branching(px, py, pz, dx, dy, dz, geo, dims, ulp):
 def _decisions(p, d, geo, dims, ulp):
     out = np.empty((len(p), 2), np.bool_)
     for i in range(len(p)):
-        out[i, 0] = sg.under_no_shadow(p[i, 0], p[i, 1], p[i, 2], d[i, 0], d[i, 1], d[i, 2], geo, dims, ulp)
+        out[i, 0] = under_no_shadow(p[i, 0], p[i, 1], p[i, 2], d[i, 0], d[i, 1], d[i, 2], geo, dims, ulp)
         out[i, 1] = _under_no_shadow_branching(p[i, 0], p[i, 1], p[i, 2], d[i, 0], d[i, 1], d[i, 2],
                                                geo, dims, ulp)
     return out

@@ -2,7 +2,6 @@
 its set-up arrays from one pooled block a frame, the same picture whether the block holds
 all of them, some of them or none, and a kept Frame does not hold the block."""
 import dataclasses
-import gc
 
 import numpy as np
 import pytest

@@ -24,7 +24,7 @@ bit for bit because the boxes that are skipped provably cannot pass that test:
   a point a little off the ground, or a light rounded to float32, moves it by less than
   ``pad``.  A box reaching the light's height (its shadow unbounded) turns the map off.
   A ground pixel whose map cell lists a few boxes tests those; more, it marches.  In a
-  scene of up to BRUTE_MAX boxes the map's outer test (:func:`under_no_shadow`) still
+  scene of up to BRUTE_MAX boxes the map's outer test (:func:`lit_by_map`) still
   spares the ground pixels outside every shadow rectangle their test of every box.
 
 Scenes of up to BRUTE_MAX boxes test every box (fewer slab tests than a march's steps).
@@ -288,23 +288,16 @@ def delta_within(px, py, pz, pad, ulp):
 
 
 @njit(cache=CACHE, inline="always", error_model=ERRORS)
-def under_no_shadow(px, py, pz, dx, dy, dz, geo, dims, ulp):
-    """Whether the ground map proves the ray from a ground pixel's point P lit without a
-    test: the map on, ray_delta true, P within pad / 4 of the ground, the light above it,
-    and the ray's line meeting z = 0 outside every box's (grown) shadow rectangle (the
-    same decision :func:`blocked_in` makes first; module docstring), for any number of
-    boxes."""
-    pad, ax, ay, bx, by = map_bounds(geo)
-    return map_on(dims) and lit_by_map(px, py, pz, dx, dy, dz, pad, ax, ay, bx, by, ulp)
-
-
-@njit(cache=CACHE, inline="always", error_model=ERRORS)
 def lit_by_map(px, py, pz, dx, dy, dz, pad, ax, ay, bx, by, ulp):
-    """:func:`under_no_shadow` with the map on (pad and the shadows' union [ax, bx] x
-    [ay, by]: :func:`map_bounds`), written without a branch (every term is computed, the
-    tests joined by ``&`` and ``|``) and of scalars only, so a loop of it vectorises; where
-    a term is undefined (the light level with P: a division by zero) a test it feeds is
-    false, as it is not reached in the branching form."""
+    """Whether the ground map (when it is on: :func:`map_on`) proves the ray from a ground
+    pixel's point P lit without a test: ray_delta true, P within pad / 4 of the ground, the
+    light above it, and the ray's line meeting z = 0 outside every box's (grown) shadow
+    rectangle, the union [ax, bx] x [ay, by] (pad and the union: :func:`map_bounds`; the
+    same decision :func:`blocked_in` makes first; module docstring), for any number of
+    boxes.  Written without a branch (every term is computed, the tests joined by ``&`` and
+    ``|``) and of scalars only, so a loop of it vectorises; where a term is undefined (the
+    light level with P: a division by zero) a test it feeds is false, as it is not reached
+    in a branching form."""
     near = delta_within(px, py, pz, pad, ulp)
     zpz = np.float64(pz)
     ez = np.float64(dz)
