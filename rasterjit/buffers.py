@@ -79,10 +79,11 @@ def empty(shape: tuple[int, ...], dtype) -> np.ndarray:
     (arrays of a plain dtype from MIN_BYTES; others as ``np.empty`` makes them)."""
     global _free_bytes
     dtype = np.dtype(dtype)
+    if math.prod(shape) * dtype.itemsize < MIN_BYTES:   # (a size beyond int64: np.empty refuses it)
+        return np.empty(shape, dtype)
     shape = tuple(map(int, shape))
     nbytes = math.prod(shape) * dtype.itemsize      # Python ints: no overflow
-    plain = not dtype.hasobject and dtype.fields is None and dtype.subdtype is None
-    if nbytes < MIN_BYTES or not plain:
+    if dtype.hasobject or dtype.fields is not None or dtype.subdtype is not None:
         return np.empty(shape, dtype)
     block = None
     with _lock:

@@ -169,6 +169,16 @@ class Camera:
         self.R = np.ascontiguousarray(T[:3, :3])
         self.t = T[:3, 3] / unit
         self.scale = float("nan")
+        self._in_ft: dict = {}
+
+    def in_precision(self, ft) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(E, ray0, ray_u, ray_v) in precision ft for the shading kernels (geometry.Shading),
+        made once a camera (setup_camera shares cameras between frames; nothing writes
+        them)."""
+        got = self._in_ft.get(ft)
+        if got is None:
+            got = self._in_ft[ft] = tuple(np.array(a, dtype=ft) for a in (self.eye, *self.rays))
+        return got
 
     def pixel_rays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """World direction of the ray through pixel point (u, v), as ray0 + ray_u u + ray_v v,
@@ -286,13 +296,16 @@ class World:
             return _NO_GROUND
         return _frozen((pl.ground_corners(self.ground) / self.unit)[None])
 
-    def in_precision(self, ft) -> tuple[Boxes, np.ndarray]:
-        """The boxes (for shadow rays) and K in the kernels' precision ft, made once."""
+    def in_precision(self, ft) -> tuple[Boxes, np.ndarray, np.ndarray]:
+        """The boxes (for shadow rays), K and the light (P_s; 0 without a light) in the
+        kernels' precision ft, made once.  The light is writable, as the shading kernels are
+        compiled for the arrays a set-up makes; nothing writes it."""
         got = self._in_ft.get(ft)
         if got is None:
             eps = 1e-9 if ft is np.float64 else 1e-4
             boxes = Boxes(*(_frozen(np.array(a, dtype=ft)) for a in (self.lo, self.hi, [eps])))
-            got = self._in_ft[ft] = (boxes, _frozen(np.array(self.K, dtype=ft)))
+            light = np.array(np.zeros(3) if self.Ps is None else self.Ps, dtype=ft)
+            got = self._in_ft[ft] = (boxes, _frozen(np.array(self.K, dtype=ft)), light)
         return got
 
     @functools.cached_property
@@ -374,10 +387,12 @@ def world(scene: Scene, unit: float) -> World:
     return _world(scene.cubes, scene.light, scene.ground, unit)
 
 
-def _cast(ft, *arrays) -> tuple[np.ndarray, ...]:
-    """The arrays in precision ft, contiguous and writable (as the kernels are compiled for)."""
-    return tuple(a if a.dtype == ft and a.flags.c_contiguous and a.flags.writeable
-                 else np.array(a, dtype=ft) for a in arrays)
+def _in(ft, *arrays: np.ndarray | None) -> tuple[np.ndarray | None, ...]:
+    """The set-up's float64 arrays (fresh, contiguous and writable) in precision ft: as they
+    are for float64, copies for float32; None stays None."""
+    if ft is np.float64:
+        return arrays
+    return tuple(None if a is None else a.astype(ft) for a in arrays)
 
 
 def shadow_grid(scene: Scene, unit: float, needed: bool) -> Grid:
@@ -445,6 +460,9 @@ def _faces(scene: Scene, view: View, w: World, shading: str, limit: float,
 _NO_FACES = (_NONE, _NONE, np.zeros(1, np.int64), np.empty(0, np.int64), np.empty(0, np.int64),
              np.empty((0, 3)), np.empty(0, np.int64), np.empty((0, 3)), _NONE, _NONE, _NONE, _NONE, _NONE)
 _EMPTY_OUTLINES = Outlines(_NONE, _NONE, np.zeros(1, np.int64), np.empty(0, np.int64), np.empty(0, np.int64))
+#: The plan's shadows when no shadow polygon is filled, by precision.
+_NO_OUTLINES = {ft: Outlines(np.empty(0, ft), np.empty(0, ft), *_EMPTY_OUTLINES[2:])
+                for ft in (np.float32, np.float64)}
 
 
 def _shadows(scene: Scene, view: View, w: World, ws: np.ndarray) -> Outlines | None:
@@ -551,8 +569,8 @@ def build(scene: Scene, shading: str = "bilinear", precision=np.float64, shadows
     view on a finer grid)."""
     ft = precision
     cam, w, near = setup_camera(scene, size, scale)
-    ray0, ray_u, ray_v = cam.rays
     W, H = cam.W, cam.H
+    ray0, ray_u, ray_v = cam.rays
     if ft is np.float32 and max(abs(ray_u).max() * W, abs(ray_v).max() * H, abs(ray0).max()) > FLOAT32_LIMIT:
         raise SceneError("precision='float32' cannot resolve a field of view this close to 180 "
                          "degrees (the pixel rays leave float32's range); use precision='float64'")
@@ -560,6 +578,7 @@ def build(scene: Scene, shading: str = "bilinear", precision=np.float64, shadows
     # depth-plane coefficients beyond float32's range; its image is a sliver that covers no
     # pixel centre, so it is left out rather than handed over as inf (float64: non-finite)
     limit = FLOAT32_LIMIT if ft is np.float32 else math.inf
+    eye, ray0, ray_u, ray_v = cam.in_precision(ft)
     view = View(cam.R, cam.t, cam.eye, near, float(cam.D), float(cam.scale), int(W), int(H))
     ws = Workspace.lend()
     (vx, vy, start, r0, r1, plane, poly_id, refl, vI, vIz, pscale, value,
@@ -580,20 +599,17 @@ def build(scene: Scene, shading: str = "bilinear", precision=np.float64, shadows
     elif sh is not None and (poly_id == 0).any():
         shadow_mode = SHADOW_POLYGONS
     if shadow_mode == SHADOW_POLYGONS:
-        outlines = Outlines(*_cast(ft, sh.vx, sh.vy), sh.start, sh.r0, sh.r1)
+        outlines = Outlines(*_in(ft, sh.vx, sh.vy), sh.start, sh.r0, sh.r1)
     else:
-        outlines = Outlines(*_cast(ft, _NONE, _NONE), *_EMPTY_OUTLINES[2:])
-    light = w.Ps if lit else np.zeros(3)
+        outlines = _NO_OUTLINES[ft]
     m = shading if lit else None
-    read = (vI if m == "bilinear" else vIz if m == "perspective" else None,
-            pscale if m == "perspective" else None,
-            value if m == "flat" else None,
-            n_dot_r if m == "exact" else None)
-    shade = Shading(*(None if a is None else _cast(ft, a)[0] for a in read),
-                    *_cast(ft, cam.eye, light, ray0, ray_u, ray_v))
-    boxes, K = w.in_precision(ft)
+    boxes, K, light = w.in_precision(ft)
+    shade = Shading(*_in(ft, vI if m == "bilinear" else vIz if m == "perspective" else None,
+                         pscale if m == "perspective" else None, value if m == "flat" else None,
+                         n_dot_r if m == "exact" else None),
+                    eye, light, ray0, ray_u, ray_v)
     lines = _segments(scene, view, w) if with_lines else _NO_SEGMENTS
-    vxf, vyf, planef = _cast(ft, vx, vy, plane)
+    vxf, vyf, planef = _in(ft, vx, vy, plane)
     return FramePlan(
         width=W, height=H, scale=cam.scale, unit=w.unit, near=near, T=cam.T_world, ft=ft,
         mode=mode, shadow_mode=shadow_mode,

@@ -10,7 +10,6 @@ cast them, see geometry.FramePlan.rays).
 """
 from __future__ import annotations
 
-import contextlib
 import functools
 import math
 from dataclasses import dataclass
@@ -72,27 +71,16 @@ def _check(name: str, value, allowed) -> None:
         raise SceneError(f"{name} must be one of {', '.join(map(str, allowed))}, got {value!r}")
 
 
-@contextlib.contextmanager
-def _threads(threads: int | None):
-    """Run with `threads` Numba threads (at most NUMBA_NUM_THREADS; None: as many as now),
-    then restore; yields the count.  One thread runs the kernels' serial twins, which use
-    no thread pool, so Numba's count is left as it is."""
+def _thread_count(threads: int | None, samples: int) -> int:
+    """The frame's thread count: `threads` (1 .. NUMBA_NUM_THREADS), or when None one for
+    frames under SMALL_FRAME samples and as many as Numba runs now for the others."""
     if threads is None:
-        yield numba.get_num_threads()
-        return
+        return 1 if samples < SMALL_FRAME else numba.get_num_threads()
     top = numba.config.NUMBA_NUM_THREADS
     if isinstance(threads, bool) or not isinstance(threads, int) or not 1 <= threads <= top:
         raise SceneError(f"threads must be a whole number from 1 to {top} (NUMBA_NUM_THREADS), "
                          f"got {threads!r}")
-    if threads == 1:
-        yield 1
-        return
-    before = numba.get_num_threads()
-    numba.set_num_threads(threads)
-    try:
-        yield threads
-    finally:
-        numba.set_num_threads(before)
+    return threads
 
 
 def render(scene: Scene, shading: str = "bilinear", *, precision: str = "float64",
@@ -131,30 +119,44 @@ def render(scene: Scene, shading: str = "bilinear", *, precision: str = "float64
             raise SceneError(f"precision='float32' cannot resolve the camera {gap!r} from {what} in a "
                              f"scene of size {scene.extent()!r} (1/z_v exceeds float32's range); "
                              f"use precision='float64'")
+    n_threads = _thread_count(threads, W * H * samples)
+    # one thread runs the kernels' serial twins, which use no thread pool, so Numba's count
+    # is left as it is then; another count is set for the frame and restored
+    before = n_threads if n_threads == 1 else numba.get_num_threads()
+    if before == n_threads:
+        return _frame(scene, shading, ft, samples, lines, shadows, n_threads, precision)
+    numba.set_num_threads(n_threads)
+    try:
+        return _frame(scene, shading, ft, samples, lines, shadows, n_threads, precision)
+    finally:
+        numba.set_num_threads(before)
+
+
+def _frame(scene: Scene, shading: str, ft, samples: int, lines: str, shadows: str, n_threads: int,
+           precision: str) -> Frame:
+    """render() with its options checked, on n_threads threads."""
+    W, H = scene.screen.width, scene.screen.height
     stages: list[str] = []
-    if threads is None and W * H * samples < SMALL_FRAME:
-        threads = 1
-    with _threads(threads) as n_threads:
-        g = geometry.build(scene, shading, ft, shadows)
-        K = g.K   # reflectivity by Frame id
-        centre = _rasterize(g, n_threads, stages)
-        rgb = buffers.empty((H, W, 3), np.uint8)   # _post or resolve writes every pixel
-        if samples == 1 or not g.n_polygons:  # nothing to anti-alias without surfaces
-            i_range = _post(scene, g, centre, rgb, n_threads, stages)
-        else:
-            n = math.isqrt(samples)
-            gs = geometry.build(scene, shading, ft, shadows, size=(n * W, n * H), scale=n * g.scale,
-                                with_lines=False)
-            fine = _rasterize(gs, n_threads, stages)
-            fine_rgb = buffers.empty((n * H, n * W, 3), np.uint8)
-            i_range = _post(scene, gs, fine, fine_rgb, n_threads, stages)
-            _kernel(kernels.resolve, n_threads)(fine_rgb, n, rgb, _workers(n_threads))
-            stages.append("resolve")
-        if len(g.lines.x0):
-            ln = g.lines
-            draw = _kernel(kernels.draw_lines_wu if lines == "wu" else kernels.draw_lines, n_threads)
-            draw(rgb, ln.x0, ln.y0, ln.x1, ln.y1, ln.colors, _workers(n_threads))
-            stages.append("draw_lines_wu" if lines == "wu" else "draw_lines")
+    g = geometry.build(scene, shading, ft, shadows)
+    K = g.K   # reflectivity by Frame id
+    centre = _rasterize(g, n_threads, stages)
+    rgb = buffers.empty((H, W, 3), np.uint8)   # _post or resolve writes every pixel
+    if samples == 1 or not g.n_polygons:  # nothing to anti-alias without surfaces
+        i_range = _post(scene, g, centre, rgb, n_threads, stages)
+    else:
+        n = math.isqrt(samples)
+        gs = geometry.build(scene, shading, ft, shadows, size=(n * W, n * H), scale=n * g.scale,
+                            with_lines=False)
+        fine = _rasterize(gs, n_threads, stages)
+        fine_rgb = buffers.empty((n * H, n * W, 3), np.uint8)
+        i_range = _post(scene, gs, fine, fine_rgb, n_threads, stages)
+        _kernel(kernels.resolve, n_threads)(fine_rgb, n, rgb, _workers(n_threads))
+        stages.append("resolve")
+    if len(g.lines.x0):
+        ln = g.lines
+        draw = _kernel(kernels.draw_lines_wu if lines == "wu" else kernels.draw_lines, n_threads)
+        draw(rgb, ln.x0, ln.y0, ln.x1, ln.y1, ln.colors, _workers(n_threads))
+        stages.append("draw_lines_wu" if lines == "wu" else "draw_lines")
     return Frame(rgb=rgb, shadow=centre.shadow, scale=g.scale, intensity_range=i_range,
                  shading=shading, stages=tuple(dict.fromkeys(stages)),
                  options=dict(precision=precision, samples=samples, lines=lines, shadows=shadows),
@@ -205,7 +207,10 @@ def _no_runs(H: int, index_type) -> kernels.Runs:
 def _index_type(n: int):
     """The narrowest type for polygon indices 0..n-1 and -1: the index buffer is read and
     written once a pixel each, so 2 bytes a pixel instead of 4 is memory not moved."""
-    return np.int16 if n <= np.iinfo(np.int16).max else np.int32
+    return np.int16 if n <= _INT16_MAX else np.int32
+
+
+_INT16_MAX = int(np.iinfo(np.int16).max)
 
 
 def _rasterize(g: geometry.FramePlan, threads: int, stages: list[str]) -> _Pass:

@@ -205,3 +205,34 @@ def test_levels_follow_the_seed_formula_for_every_reflectivity(K, ft):
     expect = np.clip(expect, 0, 255).astype(np.uint8)
     expect[face < 0] = 0
     np.testing.assert_array_equal(rgb, expect)
+
+
+def test_render_threads_are_checked_and_numba_s_count_is_restored(monkeypatch):
+    import numba
+
+    from rasterjit import geometry
+
+    s = rj.demo_scene()
+    top = numba.config.NUMBA_NUM_THREADS
+    for bad in (0, top + 1, -1, True, 1.5, "2"):
+        with pytest.raises(rj.SceneError, match="threads must be a whole number"):
+            rj.render(s, threads=bad)
+    before = numba.get_num_threads()
+    pictures = [rj.render(s, threads=k).rgb for k in sorted({1, top})]
+    pictures.append(rj.render(s).rgb)
+    assert numba.get_num_threads() == before
+    for rgb in pictures[1:]:
+        np.testing.assert_array_equal(rgb, pictures[0])
+    if top > 1:   # a count other than Numba's is set for the frame only, also when it fails
+        numba.set_num_threads(1)
+        try:
+            rj.render(s, threads=top)
+            assert numba.get_num_threads() == 1
+            def fails(*args, **kwargs):
+                raise MemoryError("no room")
+            monkeypatch.setattr(geometry, "build", fails)
+            with pytest.raises(MemoryError):
+                rj.render(s, threads=top)
+            assert numba.get_num_threads() == 1
+        finally:
+            numba.set_num_threads(before)
