@@ -443,21 +443,20 @@ class Workspace:
         cls.need = int((cls._none_level if ws is cls.NONE else ws.view(np.int64))[0])
 
 
-def _face_args(scene: Scene, view: View, w: World, shading: str, limit: float) -> tuple | None:
-    """setup_plain's faces: the boxes, K, the ground quad when the camera is above it, the
-    light and the diffuse values `shading` needs (kernels.setup.faces_plain); None when
-    there is nothing to set up (and compile)."""
+def _faces(scene: Scene, view: View, w: World, shading: str, limit: float,
+           ws: np.ndarray) -> tuple:
+    """The visible cube faces (nearest cube first) and the ground, packed for the raster
+    kernel with the diffuse values `shading` needs (kernels.setup.setup_faces)."""
     ground = w.ground_quad if view.eye[2] > 0 else _NO_GROUND
-    if not scene.cubes and not len(ground):
-        return None
+    if not scene.cubes and not len(ground):   # nothing to set up (and compile)
+        return _NO_FACES
     Ps = w.Ps
-    code = 0 if Ps is None else _SHADING_CODES.get(shading, 0)
-    return (w.lo, w.hi, w.K, ground, _NO_LIGHT if Ps is None else Ps, code, limit)
+    code = 0 if Ps is None else {"bilinear": 1, "perspective": 1, "flat": 2}.get(shading, 0)
+    return ks.setup_faces(ws, w.lo, w.hi, w.K, ground, _NO_LIGHT if Ps is None else Ps, code, limit,
+                          view)
 
 
-#: faces_plain's diffuse values for each shading: 1 at the corners, 2 at the centre, 0 none.
-_SHADING_CODES = {"bilinear": 1, "perspective": 1, "flat": 2}
-#: The set-up's faces when there are none.
+#: setup_faces's answer for no faces.
 _NO_FACES = (_NONE, _NONE, np.zeros(1, np.int64), np.empty(0, np.int64), np.empty(0, np.int64),
              np.empty((0, 3)), np.empty(0, np.int64), np.empty((0, 3)), _NONE, _NONE, _NONE, _NONE, _NONE)
 _EMPTY_OUTLINES = Outlines(_NONE, _NONE, np.zeros(1, np.int64), np.empty(0, np.int64), np.empty(0, np.int64))
@@ -466,15 +465,17 @@ _NO_OUTLINES = {ft: Outlines(np.empty(0, ft), np.empty(0, ft), *_EMPTY_OUTLINES[
                 for ft in (np.float32, np.float64)}
 
 
-def _outline_args(scene: Scene, view: View, w: World) -> tuple | None:
-    """setup_plain's outlines: each cube's shadow polygon on the ground
-    (pipeline.ground_shadow_polygon), to be projected for the shadow fill; None when there
-    are none (no ground, light or cube; the camera or the light not above the ground)."""
+def _shadows(scene: Scene, view: View, w: World, ws: np.ndarray) -> Outlines | None:
+    """Each cube's shadow polygon on the ground (pipeline.ground_shadow_polygon), projected:
+    the outlines the shadow fill needs; None when there are none."""
     g, light = scene.ground, scene.light
     if g is None or light is None or not scene.cubes or view.eye[2] <= 0 or light.position[2] <= 0:
         return None
     pw, counts = w.shadow_polygons
-    return (pw, counts) if len(counts) else None
+    if not len(counts):
+        return None
+    out = Outlines(*ks.setup_outlines(ws, pw, counts, counts, view))
+    return out if len(out.r0) else None
 
 
 #: The light marker: a "+" LIGHT_MARKER long and an "x" one less around the light's pixel
@@ -486,36 +487,19 @@ _RAY_COLOR = np.array(RAY_COLOR, dtype=np.uint8)
 _NO_SEGMENTS = Segments(_NONE, _NONE, _NONE, _NONE, np.empty((0, 3), np.uint8))
 
 
-def _segment_args(scene: Scene, w: World) -> tuple | None:
-    """setup_plain's segments (kernels.setup.setup_segments): axes (x red, y green, z blue),
-    ray casts light -> top vertex -> shadow point (green) and the light marker; None when
-    the scene has no axes and no light."""
+def _segments(scene: Scene, view: View, w: World) -> Segments:
+    """Axes (x red, y green, z blue), ray casts light -> top vertex -> shadow point (green)
+    and the light marker, clipped to the near plane and projected
+    (kernels.setup.setup_segments)."""
     Ps = w.Ps
-    if scene.axes is None and Ps is None:
-        return None
     rays = scene.rays is not None and Ps is not None and bool(scene.cubes)
+    if scene.axes is None and Ps is None:
+        return _NO_SEGMENTS
     axis_end = 0.0 if scene.axes is None else 1.0 * scene.axes.length / w.unit
     ra, rb = w.ray_casts if rays else (_NO_LIGHTS, _NO_LIGHTS)
-    return (scene.axes is not None, axis_end, AXIS_COLORS, ra, rb, _RAY_COLOR,
-            _NO_LIGHTS if Ps is None else Ps[None], _MARKER, _MARKER_COLOR)
-
-
-def _set_up(scene: Scene, view: View, w: World, shading: str, limit: float, ws: np.ndarray,
-            outlines: bool, lines: bool) -> tuple[tuple, Outlines | None, Segments]:
-    """The frame's faces (kernels.setup.faces_plain's 13 arrays), its shadow outlines when
-    `outlines` asks for them (None when there are none) and its line segments when `lines`
-    does, in one compiled call (kernels.setup.setup_plain); a part that needs clipping is
-    set up again with it (faces_clipped, outlines_clipped)."""
-    fa = _face_args(scene, view, w, shading, limit)
-    oa = _outline_args(scene, view, w) if outlines else None
-    sa = _segment_args(scene, w) if lines else None
-    f, o, g = ks.setup_plain(ws, fa, oa, sa, view)
-    faces = _NO_FACES if f is None else f[1] if f[0] else ks.faces_clipped(ws, *fa, view)
-    sh = None
-    if o is not None:
-        sh = Outlines(*(o[1] if o[0] else ks.outlines_clipped(ws, *oa, oa[1], view)))
-        sh = sh if len(sh.r0) else None
-    return faces, sh, (_NO_SEGMENTS if g is None else Segments(*g))
+    return Segments(*ks.setup_segments(scene.axes is not None, axis_end, AXIS_COLORS, ra, rb, _RAY_COLOR,
+                                       _NO_LIGHTS if Ps is None else Ps[None], _MARKER, _MARKER_COLOR,
+                                       view))
 
 
 def setup_camera(scene: Scene, size: tuple[int, int] | None = None,
@@ -596,12 +580,13 @@ def build(scene: Scene, shading: str = "bilinear", precision=np.float64, shadows
     limit = FLOAT32_LIMIT if ft is np.float32 else math.inf
     eye, ray0, ray_u, ray_v = cam.in_precision(ft)
     view = View(cam.R, cam.t, cam.eye, near, float(cam.D), float(cam.scale), int(W), int(H))
+    ws = Workspace.lend()
+    (vx, vy, start, r0, r1, plane, poly_id, refl, vI, vIz, pscale, value,
+     n_dot_r) = _faces(scene, view, w, shading, limit, ws)
     lit = w.Ps is not None
     mode = MODES[shading] if lit else IDS
-    ws = Workspace.lend()
-    faces, sh, lines = _set_up(scene, view, w, shading, limit, ws, shadows == "polygon" and lit,
-                               with_lines)
-    (vx, vy, start, r0, r1, plane, poly_id, refl, vI, vIz, pscale, value, n_dot_r) = faces
+    polygon_shadows = shadows == "polygon"
+    sh = _shadows(scene, view, w, ws) if polygon_shadows and lit and len(r0) else None
     Workspace.fit(ws)
     if ws is not Workspace.NONE:   # what a Frame keeps, copied: the block goes back with the plan
         plane, poly_id, refl = plane.copy(), poly_id.copy(), refl.copy()
@@ -623,6 +608,7 @@ def build(scene: Scene, shading: str = "bilinear", precision=np.float64, shadows
                          pscale if m == "perspective" else None, value if m == "flat" else None,
                          n_dot_r if m == "exact" else None),
                     eye, light, ray0, ray_u, ray_v)
+    lines = _segments(scene, view, w) if with_lines else _NO_SEGMENTS
     vxf, vyf, planef = _in(ft, vx, vy, plane)
     return FramePlan(
         width=W, height=H, scale=cam.scale, unit=w.unit, near=near, T=cam.T_world, ft=ft,

@@ -25,16 +25,16 @@ ROOT = Path(__file__).resolve().parent.parent
 SHADING_STAGES = {"raster_flat", "raster_gouraud", "raster_exact"}
 SHADOW_STAGES = {"fill_shadow", "shadow_rays"}
 POST_KERNELS = {"to_levels", "resolve"}
-#: The compiled set-up (rasterjit.kernels.setup): its one call a frame and the stages of
-#: faces, shadow outlines and segments it calls (with the helpers they call).
-SETUP_KERNELS = {"setup_plain", "faces_plain", "faces_in_view", "project_plain", "pack_faces",
-                 "outlines_plain", "outlines_in_view", "setup_segments"}
+#: The compiled set-up's stages (rasterjit.kernels.setup): faces, shadow outlines, segments
+#: (the kernels and the stage helpers they call).
+SETUP_KERNELS = {"faces_plain", "faces_in_view", "project_plain", "pack_faces", "outlines_plain",
+                 "outlines_in_view", "setup_segments"}
 #: The set-up's stage kernels that are not in rasterjit.kernels' namespace, which the probe
 #: reports too: the face and outline stages, the projection with and without clipping, the
 #: shadow hulls' kernels.
 SETUP_STAGES = ("faces_plain", "faces_clipped", "faces_in_view", "screen_bounds", "project_plain",
                 "project_clipped", "pack_faces", "outlines_plain", "outlines_clipped",
-                "outlines_in_view", "setup_segments", "_hulls_below", "_hulls_general", "_pack_hulls")
+                "outlines_in_view", "_hulls_below", "_hulls_general", "_pack_hulls")
 #: What a scene compiles only when it needs it: clipping at the near plane or the guard band,
 #: the shadow of a cube reaching the light's height.
 COLD_PATHS = {"faces_clipped", "project_clipped", "_hulls_general"}
@@ -110,15 +110,15 @@ def test_every_kernel_is_a_numba_dispatcher_the_probe_sees(full_probe):
 
 def test_a_lines_only_scene_compiles_only_the_line_kernel(tmp_path):
     sig, stages = compiled(tmp_path, LINES_ONLY)
-    assert used(sig) == {"draw_lines", "setup_plain", "setup_segments"}, sig
-    assert sig["draw_lines"] == 1 and sig["setup_plain"] == 1 and sig["setup_segments"] == 1
+    assert used(sig) == {"draw_lines", "setup_segments"}, sig
+    assert sig["draw_lines"] == 1 and sig["setup_segments"] == 1
     assert stages == ["draw_lines"]
 
 
 def test_a_lines_only_scene_with_wu_lines_compiles_only_wu(tmp_path):
     sig, stages = compiled(tmp_path, LINES_ONLY, lines="wu", shading="exact", precision="float32",
                            shadows="exact")
-    assert used(sig) == {"draw_lines_wu", "setup_plain", "setup_segments"}, sig
+    assert used(sig) == {"draw_lines_wu", "setup_segments"}, sig
     assert stages == ["draw_lines_wu"]
 
 
@@ -135,7 +135,7 @@ def test_a_scene_without_light_runs_no_shading_shadow_or_post_kernel(tmp_path):
         assert not got & {"outlines_plain", "outlines_in_view", "setup_segments", "_hulls_below"}, sig
         # (fitted without the light, the scene is drawn larger: the ground reaches past the
         # guard band and is clipped)
-        assert got <= {"setup_plain", "faces_plain", "faces_clipped", "faces_in_view", "screen_bounds",
+        assert got <= {"faces_plain", "faces_clipped", "faces_in_view", "screen_bounds",
                        "project_plain", "project_clipped", "pack_faces", "rasterize", "finish",
                        "ids_of"}, sig
         assert stages == ["raster_ids"]
@@ -229,8 +229,8 @@ def test_shadow_rays_need_no_shadow_polygons(monkeypatch, samples):
     """shadows="exact" casts a ray a pixel: the shadow polygons on the ground are not
     projected for it (the seed's method builds them; its fill reads only their outlines)."""
     projected = []
-    real = geometry._outline_args
-    monkeypatch.setattr(geometry, "_outline_args", lambda *a: projected.append(1) or real(*a))
+    real = geometry._shadows
+    monkeypatch.setattr(geometry, "_shadows", lambda *a: projected.append(1) or real(*a))
     f = rj.render(_scene(), "exact", shadows="exact", samples=samples)
     assert "shadow_rays" in f.stages and f.shadow.any()
     assert projected == []

@@ -2,7 +2,7 @@
 
 The host layer (rasterjit.geometry, rasterjit.render) validates every argument before a
 kernel runs; the kernels have no bounds checks in production builds (see _config for the
-checked build).  The set-up (setup_plain, with faces_clipped and outlines_clipped, and shadow_hulls) turns a
+checked build).  The set-up (setup_faces, setup_outlines, setup_segments, shadow_hulls) turns a
 scene's world geometry into the frame plan's records; the raster, post-processing and line
 kernels draw them."""
 from ..constants import (BILINEAR, EXACT, FLAT, IDS, NO_SHADOWS, PERSPECTIVE, SHADOW_POLYGONS,
@@ -10,7 +10,7 @@ from ..constants import (BILINEAR, EXACT, FLAT, IDS, NO_SHADOWS, PERSPECTIVE, SH
 from .lines import draw_lines, draw_lines_wu
 from .post import finish, ids_of, resolve, to_levels
 from .raster import Runs, rasterize
-from .setup import faces_clipped, outlines_clipped, setup_plain, shadow_hulls
+from .setup import setup_faces, setup_outlines, setup_segments, shadow_hulls
 
 #: The drawing kernels (each has a serial twin, see _config.parallel_kernel).
 __all__ = ["draw_lines", "draw_lines_wu", "finish", "ids_of", "rasterize", "resolve",

@@ -441,39 +441,20 @@ def _rows(ws, vy, start, H):
     return r0, r1
 
 
+def setup_outlines(ws: np.ndarray, pw: np.ndarray, counts: np.ndarray, groups: np.ndarray,
+                   view) -> tuple:
+    """The shadow polygons on the ground (world polygons pw[i, :counts[i]], grouped by
+    groups) seen through ``view`` (geometry.View), projected and clipped: (vx, vy, start,
+    r0, r1) for the shadow fill, in the workspace ws (take).  One compiled call,
+    outlines_plain, when no outline needs clipping; outlines_clipped when some does."""
+    done, out = outlines_plain(ws, pw, counts, view)
+    return out if done else outlines_clipped(ws, pw, counts, groups, view)
+
+
 @njit(cache=CACHE, error_model=ERRORS)
-def setup_plain(ws, faces, outlines, segments, view):
-    """A frame's whole set-up in one compiled call, seen through ``view`` (geometry.View):
-    its faces (faces_plain: faces = (lo, hi, K, ground, Ps, shading, limit)), the shadow
-    outlines on the ground (outlines_plain: outlines = (pw, counts)) and the line segments
-    (setup_segments: segments = its arguments before view), in the workspace ws.  A part
-    given as None is neither set up nor compiled into the build (Numba prunes the branch
-    that tests it), so a frame compiles only the parts it has.  Returns ((faces done, the
-    packed faces), (outlines done, the outlines), the segments), None for a part not given;
-    a part not done needs clipping and is left to faces_clipped or outlines_clipped (then
-    it is empty).  One call instead of three: a call from Python costs as much as this
-    whole set-up of an LCD frame (its arguments unboxed, the view three times)."""
-    if faces is None:
-        f = None
-    else:
-        f = faces_plain(ws, *faces, view)
-    if outlines is None:
-        o = None
-    else:
-        o = outlines_plain(ws, *outlines, view)
-    if segments is None:
-        g = None
-    else:
-        g = setup_segments(*segments, view)
-    return f, o, g
-
-
-@helper()
 def outlines_plain(ws, pw, counts, view):
-    """The shadow polygons on the ground (world polygons pw[i, :counts[i]]) seen through
-    ``view`` (geometry.View), projected: (True, (vx, vy, start, r0, r1)) for the shadow
-    fill, in the workspace ws (take); (False, no outlines) when some outline needs
-    clipping (screen_bounds), which outlines_clipped does."""
+    """setup_outlines for a frame in which no outline needs clipping: (True, the outlines);
+    (False, no outlines) when some does (screen_bounds)."""
     pv, cw, va = _outlines_in_view(ws, pw, counts, view)
     zmin, uvb, clip = screen_bounds(ws, pv, cw, view.near, view.D, view.scale, view.W, view.H)
     m = 0 if clip else pv.shape[0]
@@ -485,9 +466,8 @@ def outlines_plain(ws, pw, counts, view):
 
 @njit(cache=CACHE, error_model=ERRORS)
 def outlines_clipped(ws, pw, counts, groups, view):
-    """outlines_plain with near-plane and guard-band clipping (project_clipped; compiled only
-    for the frames that need it), each outline in its group of groups: (vx, vy, start, r0,
-    r1)."""
+    """setup_outlines with near-plane and guard-band clipping (project_clipped; compiled only
+    for the frames that need it)."""
     pv, cw, va = _outlines_in_view(ws, pw, counts, view)
     gw = take(ws, (len(groups),), np.int64)
     for i in range(len(groups)):
@@ -527,7 +507,7 @@ def _outline_rows(ws, uv, start, H):
 
 @helper()
 def outlines_in_view(ws, pw, counts, R, t):
-    """The world polygons pw[i, :counts[i]] in viewer coordinates (outlines_plain)."""
+    """The world polygons pw[i, :counts[i]] in viewer coordinates (setup_outlines)."""
     pw, counts, R, t = borrow((pw, counts, R, t))
     m, kmax = pw.shape[0], pw.shape[1]
     pv = take(ws, (m, kmax, 3), np.float64)
@@ -537,8 +517,8 @@ def outlines_in_view(ws, pw, counts, R, t):
     return pv
 
 
-@helper()
-def faces_plain(ws, lo, hi, K, ground, Ps, shading, limit, view):
+def setup_faces(ws: np.ndarray, lo: np.ndarray, hi: np.ndarray, K: np.ndarray, ground: np.ndarray,
+                Ps: np.ndarray, shading: int, limit: float, view) -> tuple:
     """The visible faces of the boxes [lo, hi] (n, 3) (reflectivity K by id), nearest box
     first, then the ground quad ground (g, 4, 3), g = 0 or 1, seen through ``view``
     (geometry.View), as packed screen polygons.
@@ -552,11 +532,18 @@ def faces_plain(ws, lo, hi, K, ground, Ps, shading, limit, view):
     factors (I, I/z_v times pscale), pscale = the z_v of each polygon's nearest vertex, the
     centre factor and n . (P_s - corner) (exact shading).  Three stages: faces_in_view,
     screen_bounds with project_plain or project_clipped, pack_faces; their arrays come from
-    the workspace ws (take).  This is the frame in which no polygon needs clipping (most
-    frames): (True, the packed polygons); (False, no polygons) when some does
-    (screen_bounds), which faces_clipped does (such a frame transforms its faces twice, for
-    the clipping not to be compiled into every frame's set-up).  The stages run in one
-    compiled call: their ~30 arrays are not boxed and unboxed in between."""
+    the workspace ws (take).  One compiled call, faces_plain, when no polygon needs
+    clipping (most frames); faces_clipped when some does (such a frame transforms its faces
+    twice, for the clipping not to be compiled into every frame's set-up).  One call instead
+    of the stages' own from Python: their ~30 arrays are not boxed and unboxed in between."""
+    done, packed = faces_plain(ws, lo, hi, K, ground, Ps, shading, limit, view)
+    return packed if done else faces_clipped(ws, lo, hi, K, ground, Ps, shading, limit, view)
+
+
+@njit(cache=CACHE, error_model=ERRORS)
+def faces_plain(ws, lo, hi, K, ground, Ps, shading, limit, view):
+    """setup_faces for a frame in which no polygon needs clipping: (True, the packed
+    polygons); (False, no polygons) when some does (screen_bounds)."""
     R, t, near, D, s, W, H = view.R, view.t, view.near, view.D, view.scale, view.W, view.H
     pw, nrm, ids, pv, counts, groups, va, centre = faces_in_view(ws, lo, hi, ground, Ps, shading,
                                                                  R, t, view.eye)
@@ -569,7 +556,7 @@ def faces_plain(ws, lo, hi, K, ground, Ps, shading, limit, view):
 
 @njit(cache=CACHE, error_model=ERRORS)
 def faces_clipped(ws, lo, hi, K, ground, Ps, shading, limit, view):
-    """faces_plain with near-plane and guard-band clipping (project_clipped; compiled only for
+    """setup_faces with near-plane and guard-band clipping (project_clipped; compiled only for
     the frames that need it)."""
     R, t, near, D, s, W, H = view.R, view.t, view.near, view.D, view.scale, view.W, view.H
     pw, nrm, ids, pv, counts, groups, va, centre = faces_in_view(ws, lo, hi, ground, Ps, shading,
@@ -581,7 +568,7 @@ def faces_clipped(ws, lo, hi, K, ground, Ps, shading, limit, view):
 
 @helper()
 def faces_in_view(ws, lo, hi, ground, Ps, shading, R, t, eye):
-    """faces_plain's first stage: the front faces of the boxes (nearest box first) and the
+    """setup_faces's first stage: the front faces of the boxes (nearest box first) and the
     ground as world quads pw (m, 4, 3) with their normals nrm and ids, in viewer coordinates
     pv, with counts (all 4), groups (all 0), the corner factors va (m, 4, 1) and the centre
     factors."""
@@ -652,8 +639,8 @@ def faces_in_view(ws, lo, hi, ground, Ps, shading, R, t, eye):
 
 @helper()
 def pack_faces(ws, uv, at, start, src, pw, nrm, ids, K, Ps, centre, limit, R, t, D, s, W, H):
-    """faces_plain's last stage: the depth plane of every projected polygon, the edge-on
-    ones left out, packed with their diffuse values (see faces_plain)."""
+    """setup_faces's last stage: the depth plane of every projected polygon, the edge-on
+    ones left out, packed with their diffuse values (see setup_faces)."""
     uv, at, start, src, pw, nrm, ids, K, Ps, centre, R, t = (
         borrow((uv, at, start, src, pw, nrm, ids, K, Ps, centre, R, t)))
     n = len(src)
@@ -725,7 +712,7 @@ def pack_faces(ws, uv, at, start, src, pw, nrm, ids, K, Ps, centre, limit, R, t,
     return vx, vy, kstart, r0, r1, kplane, poly_id, refl, vI, vIz, pscale, value, n_dot_r
 
 
-@helper()
+@njit(cache=CACHE, error_model=ERRORS)
 def setup_segments(axes, axis_end, axis_colors, ray_a, ray_b, ray_color, Ps, marker, marker_color,
                    view):
     """The line segments seen through ``view`` (geometry.View), clipped to z_v >= near and
