@@ -434,9 +434,10 @@ def _shadow_rays_row(rs, rf, n_runs, izr, shr, sr, mark, yc, poly_id, K, sp, ray
 
 
 @helper()
-def _min_max(x, c0, c1):
+def _min_max_out(x, out, c0, c1):
     """(min, max) of x[c0:c1] (c0 < c1, no NaN), with four independent pairs of running
-    extremes: one pair waits on its compare every element, four keep the pipeline full."""
+    extremes (one pair waits on its compare every element, four keep the pipeline full),
+    and x[c0:c1] copied to out[c0:c1] in the same pass."""
     a0 = a1 = a2 = a3 = b0 = b1 = b2 = b3 = x[c0]
     n4 = U(c0) + (U(c1 - c0) // U(4)) * U(4)
     for c in range(U(c0), n4, U(4)):
@@ -444,6 +445,10 @@ def _min_max(x, c0, c1):
         g1 = x[c + U(1)]
         g2 = x[c + U(2)]
         g3 = x[c + U(3)]
+        out[c] = g0
+        out[c + U(1)] = g1
+        out[c + U(2)] = g2
+        out[c + U(3)] = g3
         a0 = g0 if g0 < a0 else a0
         b0 = g0 if g0 > b0 else b0
         a1 = g1 if g1 < a1 else a1
@@ -454,15 +459,17 @@ def _min_max(x, c0, c1):
         b3 = g3 if g3 > b3 else b3
     for c in range(n4, U(c1)):
         g = x[c]
+        out[c] = g
         a0 = g if g < a0 else a0
         b0 = g if g > b0 else b0
     return min(min(a0, a1), min(a2, a3)), max(max(b0, b1), max(b2, b3))
 
 
 @helper()
-def _row_range(rs, rf, n_runs, shr, poly_id, K, a, b):
-    """(a, b) widened to the smallest and largest I_c = K[id, c] shade of the row's surface
-    pixels.  A run of one polygon has one K, and K_c >= 0 (validated), so the products'
+def _store_row_range(out, rs, rf, n_runs, shr, poly_id, K, a, b):
+    """Copy the shades of the row's surface pixels from the row buffer shr to out (background
+    runs are never read back) and return (a, b) widened to the smallest and largest I_c =
+    K[id, c] shade of them, in one pass over them.  A run of one polygon has one K, and K_c >= 0 (validated), so the products'
     extremes over the run are K_c times the run's extreme shades (rounding is monotone): the
     same values as multiplying every pixel out (shades are never NaN: shade_row clamps a
     light on the surface to I_LIMIT).  Neighbouring runs of one object (a cube's faces)
@@ -477,7 +484,7 @@ def _row_range(rs, rf, n_runs, shr, poly_id, K, a, b):
         e = k + 1
         while e < n_runs and rf[e] >= 0 and poly_id[rf[e]] == pid:
             e += 1
-        g_lo, g_hi = _min_max(shr, rs[k], rs[e])   # in shade's precision, as K_c shade
+        g_lo, g_hi = _min_max_out(shr, out, rs[k], rs[e])   # in shade's precision, as K_c shade
         for c in range(3):
             v = K[pid, c] * g_lo
             if v < a:
@@ -499,22 +506,6 @@ def copy_into(dst, d0, src, s0, n):
     s = U(s0)
     for i in range(U(n)):
         dst[d + i] = src[s + i]
-
-
-@helper()
-def _store_surface(out, shr, rs, rf, n_runs):
-    """Copy the surface runs of a row buffer out (background runs are never read back),
-    each stretch of neighbouring surface runs in one copy."""
-    k = 0
-    while k < n_runs:
-        if rf[k] < 0:
-            k += 1
-            continue
-        e = k + 1
-        while e < n_runs and rf[e] >= 0:
-            e += 1
-        copy_into(out, rs[k], shr, rs[k], rs[e] - rs[k])
-        k = e
 
 
 class Runs(NamedTuple):
@@ -582,8 +573,7 @@ def _worker_rows(t, nw, face, shadow, shade, runs, polys, mode, sp, vI, shadow_m
                 _shadow_polygons_row(rs, rf, n_runs, shr, sr, row, yc, poly_id, spoly, sfirst, sitems)
             elif rays is not None:
                 _shadow_rays_row(rs, rf, n_runs, izr, shr, sr, mk, yc, poly_id, K, sp, rays_, ft)
-            a, b = _row_range(rs, rf, n_runs, shr, poly_id, K, a, b)
-            _store_surface(shade[row], shr, rs, rf, n_runs)
+            a, b = _store_row_range(shade[row], rs, rf, n_runs, shr, poly_id, K, a, b)
         copy_into(face[row], 0, fr, 0, W)
         copy_into(shadow[row], 0, sr, 0, W)
     return a, b
