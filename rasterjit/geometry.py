@@ -570,8 +570,8 @@ def build(scene: Scene, shading: str = "bilinear", precision=np.float64, shadows
     ft = precision
     cam, w, near = setup_camera(scene, size, scale)
     W, H = cam.W, cam.H
-    ray0, ray_u, ray_v = cam.rays
-    if ft is np.float32 and max(abs(ray_u).max() * W, abs(ray_v).max() * H, abs(ray0).max()) > FLOAT32_LIMIT:
+    r0w, ruw, rvw = cam.rays   # float64, for the check; the kernels get them in ft below
+    if ft is np.float32 and max(abs(ruw).max() * W, abs(rvw).max() * H, abs(r0w).max()) > FLOAT32_LIMIT:
         raise SceneError("precision='float32' cannot resolve a field of view this close to 180 "
                          "degrees (the pixel rays leave float32's range); use precision='float64'")
     # a face nearly edge-on to the eye (its plane within float32's reach of the camera) has

@@ -469,11 +469,12 @@ def _min_max_out(x, out, c0, c1):
 def _store_row_range(out, rs, rf, n_runs, shr, poly_id, K, a, b):
     """Copy the shades of the row's surface pixels from the row buffer shr to out (background
     runs are never read back) and return (a, b) widened to the smallest and largest I_c =
-    K[id, c] shade of them, in one pass over them.  A run of one polygon has one K, and K_c >= 0 (validated), so the products'
-    extremes over the run are K_c times the run's extreme shades (rounding is monotone): the
-    same values as multiplying every pixel out (shades are never NaN: shade_row clamps a
-    light on the surface to I_LIMIT).  Neighbouring runs of one object (a cube's faces)
-    share K, so they are taken as one stretch: min and max do not depend on grouping."""
+    K[id, c] shade of them, in one pass over them.  A run of one polygon has one K, and
+    K_c >= 0 (validated), so the products' extremes over the run are K_c times the run's
+    extreme shades (rounding is monotone): the same values as multiplying every pixel out
+    (shades are never NaN: shade_row clamps a light on the surface to I_LIMIT).
+    Neighbouring runs of one object (a cube's faces) share K, so they are taken as one
+    stretch: min and max do not depend on grouping."""
     k = 0
     while k < n_runs:
         f = rf[k]
