@@ -124,18 +124,19 @@ def render(scene: Scene, shading: str = "bilinear", *, precision: str = "float64
     # is left as it is then; another count is set for the frame and restored
     before = n_threads if n_threads == 1 else numba.get_num_threads()
     if before == n_threads:
-        return _frame(scene, shading, ft, samples, lines, shadows, n_threads, precision)
+        return _frame(scene, shading, precision, samples, lines, shadows, n_threads)
     numba.set_num_threads(n_threads)
     try:
-        return _frame(scene, shading, ft, samples, lines, shadows, n_threads, precision)
+        return _frame(scene, shading, precision, samples, lines, shadows, n_threads)
     finally:
         numba.set_num_threads(before)
 
 
-def _frame(scene: Scene, shading: str, ft, samples: int, lines: str, shadows: str, n_threads: int,
-           precision: str) -> Frame:
+def _frame(scene: Scene, shading: str, precision: str, samples: int, lines: str, shadows: str,
+           n_threads: int) -> Frame:
     """render() with its options checked, on n_threads threads."""
     W, H = scene.screen.width, scene.screen.height
+    ft = PRECISIONS[precision]
     stages: list[str] = []
     g = geometry.build(scene, shading, ft, shadows)
     K = g.K   # reflectivity by Frame id
