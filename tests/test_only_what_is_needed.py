@@ -7,6 +7,7 @@ import math
 import os
 import subprocess
 import sys
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -61,26 +62,19 @@ print(json.dumps({"signatures": {name: len(k.signatures) + (len(twins[name].sign
 """
 
 
-def probe(tmp_path: Path, scene: dict, read: bool = False, **options) -> dict:
-    """Render in a fresh subprocess with an empty NUMBA_CACHE_DIR; the probe's report:
-    signatures (both builds of a kernel together), parallel and serial (the compiled
-    builds of the parallel kernels), stages."""
-    cache = tmp_path / "numba-cache"
+def probe(cache: Path, scene: dict, read: bool = False, **options) -> dict:
+    """Render in a fresh subprocess with the empty NUMBA_CACHE_DIR ``cache``; the probe's
+    report: signatures (both builds of a kernel together), parallel and serial (the
+    compiled builds of the parallel kernels), stages."""
     cache.mkdir(parents=True, exist_ok=True)
     assert not any(cache.iterdir())
     # two threads whatever the machine, so that threads=2 exists
     env = dict(os.environ, NUMBA_CACHE_DIR=str(cache), NUMBA_NUM_THREADS="2")
     r = subprocess.run([sys.executable, "-c", PROBE, json.dumps({"scene": scene, "options": options, "read": read,
                                                          "stages": SETUP_STAGES})],
-                       cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
+                       cwd=ROOT, env=env, capture_output=True, text=True, timeout=1200)
     assert r.returncode == 0, r.stderr[-3000:]
     return json.loads(r.stdout.strip().splitlines()[-1])
-
-
-def compiled(tmp_path: Path, scene: dict, **options) -> tuple[dict[str, int], list[str]]:
-    """(signatures, stages) of a render in a fresh subprocess (see probe)."""
-    out = probe(tmp_path, scene, **options)
-    return out["signatures"], out["stages"]
 
 
 def used(signatures: dict[str, int]) -> set[str]:
@@ -92,59 +86,101 @@ LINES_ONLY = {"camera": {"eye": [200, 200, 200]}, "screen": {"width": 160, "heig
 NO_LIGHT = {"camera": {"eye": [200, 200, 200]}, "screen": {"width": 160, "height": 128},
             "ground": {"size": 400}, "cube": [{"corner": [0, 0, 10], "size": 100}]}
 FULL = dict(NO_LIGHT, light={"position": [-20, 110, 200]}, axes={"length": 50}, rays={})
+#: A camera just above a cube (the ground runs behind it, through the near plane) and a
+#: light level with the cube's top.
+CLIPPED = {"camera": {"eye": [50, 50, 110.001]}, "screen": {"width": 65, "height": 49, "scale": 0.5},
+           "light": {"position": [-50, 50, 110]}, "ground": {"size": 400},
+           "cube": [{"corner": [0, 0, 10], "size": 100}]}
+
+#: Every empty-cache render the tests below read: name -> (scene, read the Frame's arrays,
+#: render() options).
+PROBES = {
+    "full": (FULL, False, {}),
+    "full_read": (FULL, True, {}),
+    "full_640_one_thread": (dict(FULL, screen={"width": 640, "height": 480}), False, {"threads": 1}),
+    "full_two_threads": (FULL, False, {"threads": 2}),
+    "lines_only": (LINES_ONLY, False, {}),
+    "lines_only_wu": (LINES_ONLY, False, {"lines": "wu", "shading": "exact", "precision": "float32",
+                                          "shadows": "exact"}),
+    "no_light_bilinear": (NO_LIGHT, False, {"shading": "bilinear", "shadows": "exact"}),
+    "no_light_exact": (NO_LIGHT, False, {"shading": "exact", "shadows": "exact"}),
+    "clipped": (CLIPPED, False, {}),
+}
 
 
 @pytest.fixture(scope="module")
-def full_probe(tmp_path_factory) -> dict:
-    """The probe's report of the demo-like FULL scene with default options: one empty-cache
-    render shared by the tests that read it (each costs the whole first compile)."""
-    return probe(tmp_path_factory.mktemp("full"), FULL)
+def probes(tmp_path_factory) -> dict:
+    """Every probe of PROBES, two at a time (each is one core's compile of what its scene
+    needs, seconds to tens of seconds): name -> the probe's report, or the exception it
+    raised (so that only the tests reading a failed probe fail)."""
+    root = tmp_path_factory.mktemp("probes")
+
+    def run(name):
+        scene, read, options = PROBES[name]
+        try:
+            return probe(root / name, scene, read, **options)
+        except Exception as e:   # handed to the test that reads it
+            return e
+
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        return dict(zip(PROBES, pool.map(run, PROBES)))
 
 
-def test_every_kernel_is_a_numba_dispatcher_the_probe_sees(full_probe):
-    sig = full_probe["signatures"]
+@pytest.fixture
+def report(probes):
+    """report(name): the probe's report; a probe that failed fails the test reading it."""
+    def get(name: str) -> dict:
+        out = probes[name]
+        if isinstance(out, Exception):
+            raise out
+        return out
+    return get
+
+
+def test_every_kernel_is_a_numba_dispatcher_the_probe_sees(report):
+    sig = report("full")["signatures"]
     assert set(rj.kernels.__all__) <= set(sig)
     assert {"draw_lines", "draw_lines_wu", "rasterize", "to_levels", "finish", "ids_of"} <= set(sig)
     assert SETUP_KERNELS <= set(sig)
 
 
-def test_a_lines_only_scene_compiles_only_the_line_kernel(tmp_path):
-    sig, stages = compiled(tmp_path, LINES_ONLY)
+def test_a_lines_only_scene_compiles_only_the_line_kernel(report):
+    sig, stages = report("lines_only")["signatures"], report("lines_only")["stages"]
     assert used(sig) == {"draw_lines", "setup_segments"}, sig
     assert sig["draw_lines"] == 1 and sig["setup_segments"] == 1
     assert stages == ["draw_lines"]
 
 
-def test_a_lines_only_scene_with_wu_lines_compiles_only_wu(tmp_path):
-    sig, stages = compiled(tmp_path, LINES_ONLY, lines="wu", shading="exact", precision="float32",
-                           shadows="exact")
+def test_a_lines_only_scene_with_wu_lines_compiles_only_wu(report):
+    sig, stages = report("lines_only_wu")["signatures"], report("lines_only_wu")["stages"]
     assert used(sig) == {"draw_lines_wu", "setup_segments"}, sig
     assert stages == ["draw_lines_wu"]
 
 
-def test_a_scene_without_light_runs_no_shading_shadow_or_post_kernel(tmp_path):
-    for shading in ("bilinear", "exact"):
-        sig, stages = compiled(tmp_path / shading, NO_LIGHT, shading=shading, shadows="exact")
-        got = used(sig)
-        assert "rasterize" in got and sig["rasterize"] == 1
-        assert not got & POST_KERNELS, sig
-        assert not set(stages) & (SHADING_STAGES | SHADOW_STAGES)
-        assert "draw_lines" not in got and "draw_lines_wu" not in got
-        # only the faces' set-up, the visibility pass and at most the frame's arrays
-        assert {"faces_plain", "faces_in_view", "pack_faces"} <= got, sig
-        assert not got & {"outlines_plain", "outlines_in_view", "setup_segments", "_hulls_below"}, sig
-        # (fitted without the light, the scene is drawn larger: the ground reaches past the
-        # guard band and is clipped)
-        assert got <= {"faces_plain", "faces_clipped", "faces_in_view", "screen_bounds",
-                       "project_plain", "project_clipped", "pack_faces", "rasterize", "finish",
-                       "ids_of"}, sig
-        assert stages == ["raster_ids"]
+@pytest.mark.parametrize("shading", ["bilinear", "exact"])
+def test_a_scene_without_light_runs_no_shading_shadow_or_post_kernel(report, shading):
+    out = report(f"no_light_{shading}")
+    sig, stages = out["signatures"], out["stages"]
+    got = used(sig)
+    assert "rasterize" in got and sig["rasterize"] == 1
+    assert not got & POST_KERNELS, sig
+    assert not set(stages) & (SHADING_STAGES | SHADOW_STAGES)
+    assert "draw_lines" not in got and "draw_lines_wu" not in got
+    # only the faces' set-up, the visibility pass and at most the frame's arrays
+    assert {"faces_plain", "faces_in_view", "pack_faces"} <= got, sig
+    assert not got & {"outlines_plain", "outlines_in_view", "setup_segments", "_hulls_below"}, sig
+    # (fitted without the light, the scene is drawn larger: the ground reaches past the
+    # guard band and is clipped)
+    assert got <= {"faces_plain", "faces_clipped", "faces_in_view", "screen_bounds",
+                   "project_plain", "project_clipped", "pack_faces", "rasterize", "finish",
+                   "ids_of"}, sig
+    assert stages == ["raster_ids"]
 
 
-def test_the_full_scene_compiles_what_it_uses_once(full_probe):
+def test_the_full_scene_compiles_what_it_uses_once(report):
     """The positive control: the demo compiles its raster, post and line kernels, one
     signature each, and nothing it does not run (the Frame's arrays are not read)."""
-    sig, stages = full_probe["signatures"], full_probe["stages"]
+    sig, stages = report("full")["signatures"], report("full")["stages"]
     assert {"rasterize", "to_levels", "draw_lines"} | SETUP_KERNELS <= used(sig)
     assert not used(sig) & {"draw_lines_wu", "resolve", "finish", "ids_of", "fill_flat"}
     assert not used(sig) & COLD_PATHS, sig   # nothing of it is clipped; the light is high
@@ -152,34 +188,30 @@ def test_the_full_scene_compiles_what_it_uses_once(full_probe):
     assert stages[:2] == ["raster_gouraud", "fill_shadow"]
 
 
-def test_clipping_and_a_light_level_with_a_cube_compile_their_paths(tmp_path):
-    """The negative control of the cold paths: a camera just above a cube (the ground runs
-    behind it, through the near plane) and a light level with the cube's top compile the
-    clipping projection and the general shadow hull, each once."""
-    scene = {"camera": {"eye": [50, 50, 110.001]}, "screen": {"width": 65, "height": 49, "scale": 0.5},
-             "light": {"position": [-50, 50, 110]}, "ground": {"size": 400},
-             "cube": [{"corner": [0, 0, 10], "size": 100}]}
-    sig, stages = compiled(tmp_path, scene)
+def test_clipping_and_a_light_level_with_a_cube_compile_their_paths(report):
+    """The negative control of the cold paths: CLIPPED compiles the clipping projection
+    and the general shadow hull, each once."""
+    sig, stages = report("clipped")["signatures"], report("clipped")["stages"]
     assert COLD_PATHS <= used(sig) and sig["project_clipped"] == 1 and sig["_hulls_general"] == 1, sig
     assert sig["project_plain"] == 1, sig   # the plain and clipped set-ups share their stages' builds
     assert "fill_shadow" in stages
 
 
-def test_a_frame_on_one_thread_compiles_only_the_serial_kernels(tmp_path, full_probe):
+def test_a_frame_on_one_thread_compiles_only_the_serial_kernels(report):
     """An LCD-sized frame runs on one thread: the serial twins, no parallel build (the
     first frame with an empty cache is seconds sooner; no thread pool is started)."""
-    out = full_probe
+    out = report("full")
     assert out["parallel"] == {}, out
     assert set(out["serial"]) == {"rasterize", "to_levels", "draw_lines"}, out
-    out = probe(tmp_path / "one", dict(FULL, screen={"width": 640, "height": 480}), threads=1)
+    out = report("full_640_one_thread")
     assert out["parallel"] == {} and "rasterize" in out["serial"], out
     # the Frame's arrays, read later, are made on the frame's one thread too
-    out = probe(tmp_path / "read", FULL, read=True)
+    out = report("full_read")
     assert out["parallel"] == {} and {"ids_of", "finish"} <= set(out["serial"]), out
 
 
-def test_a_frame_on_two_threads_compiles_only_the_parallel_kernels(tmp_path):
-    out = probe(tmp_path, FULL, threads=2)
+def test_a_frame_on_two_threads_compiles_only_the_parallel_kernels(report):
+    out = report("full_two_threads")
     assert out["serial"] == {}, out
     assert set(out["parallel"]) == {"rasterize", "to_levels", "draw_lines"}, out
 
