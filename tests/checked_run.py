@@ -28,7 +28,10 @@ GROUPS = [
     ["test_demo_and_frame.py", "test_exact_vs_reference.py", "test_lines.py",
      "test_workspace.py", "test_shadowgrid.py", "test_rows.py", "hw/test_hw_device.py"],
 ]
-#: A hang guard for the whole run: ~5 min alone, ~12 beside the rest of the suite.
+#: The groups' niceness: the suite's own process keeps a core's worth of time (its compiles
+#: are the run's longest path) and the groups take what it leaves.
+NICE = 19
+#: A hang guard for the whole run: ~5 min alone, ~10 beside the rest of the suite.
 TIMEOUT = 2400
 
 _runs: list[tuple[list[str], subprocess.Popen, Path]] = []
@@ -48,8 +51,13 @@ def start() -> None:
             proc = subprocess.Popen(
                 [sys.executable, "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider",
                  *[str(HERE / f) for f in group]],
-                cwd=HERE.parent, env=env, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+                cwd=HERE.parent, env=env, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                preexec_fn=_lower_priority)
         _runs.append((group, proc, log))
+
+
+def _lower_priority() -> None:
+    os.nice(NICE)
 
 
 def results() -> list[tuple[list[str], int, str]]:
