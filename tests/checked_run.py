@@ -7,8 +7,10 @@ time their serial lines) are done, and test_boundscheck waits for them and reads
 output.  When test_boundscheck runs alone, it starts them itself."""
 from __future__ import annotations
 
+import ctypes
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -52,12 +54,17 @@ def start() -> None:
                 [sys.executable, "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider",
                  *[str(HERE / f) for f in group]],
                 cwd=HERE.parent, env=env, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                preexec_fn=_lower_priority)
+                preexec_fn=_in_the_child)
         _runs.append((group, proc, log))
 
 
-def _lower_priority() -> None:
+def _in_the_child() -> None:
+    """Lower the group's priority; on Linux, have it killed when the suite's process dies
+    (a session killed outright never reaches stop())."""
     os.nice(NICE)
+    prctl = getattr(ctypes.CDLL(None), "prctl", None)
+    if prctl is not None:
+        prctl(1, signal.SIGKILL)   # PR_SET_PDEATHSIG
 
 
 def results() -> list[tuple[list[str], int, str]]:
@@ -74,10 +81,11 @@ def results() -> list[tuple[list[str], int, str]]:
 
 def stop() -> None:
     """Kill any group still running (the session ends early, or a hang) and remove the
-    run's directory."""
+    run's directory; a later start() runs the groups anew."""
     for _, proc, _ in _runs:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+    _runs.clear()
     while _root:
         shutil.rmtree(_root.pop(), ignore_errors=True)

@@ -29,6 +29,7 @@ settings.register_profile("search", derandomize=False, print_blob=True)
 settings.load_profile("default")
 
 
+@pytest.hookimpl(trylast=True)   # after -k, -m and tests/hw's deselections
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     _search_factor(items)
     _checked_run_last(config, items)
@@ -63,7 +64,8 @@ def pytest_runtest_setup(item: pytest.Item) -> None:
     """Start the checked rerun at the first test past the link tests (tests/hw: their
     serial lines and QEMU boards keep time, so they run with the machine to themselves)."""
     path = item.path
-    if item.config.stash.get(_CHECKED, False) and path.is_relative_to(HERE) and not path.is_relative_to(HERE / "hw"):
+    past_the_link = path.is_relative_to(HERE) and not path.is_relative_to(HERE / "hw")
+    if item.config.stash.get(_CHECKED, False) and past_the_link:
         checked_run.start()
 
 
