@@ -174,10 +174,16 @@ class Emulator:
         self._out += data
 
     def _answer_now(self, data: bytes) -> None:
-        """Send answers as they come (the QEMU board's reader thread), through the answer faults."""
+        """Send answers as they come (the QEMU board's reader thread), through the answer
+        faults.  Answers to a host that has just gone (its connection reset, the serving
+        loop not yet past it) are lost, as on a UART with nobody listening: the reader
+        thread must live on for the next host."""
         data = self.faults.mangle_answer(bytes(data))
         if data:
-            self._write(data)
+            try:
+                self._write(data)
+            except OSError:
+                pass
 
     def _flush(self) -> None:
         """Send the device's answers to the last chunk in one write (through the answer faults)."""

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import importlib.util
 import re
+import socket
+import struct
 import subprocess
 import threading
 import time
@@ -200,6 +202,43 @@ def test_stack_high_water_after_a_fault_injected_run(qemu_image):
     assert stats["faults"]["corrupted"] + stats["faults"]["dropped"] > 0
     board = stats["board"]
     assert 128 < board["stack_high_water"] < board["stack_bytes"] // 2, board
+
+
+def test_a_host_that_hangs_up_while_the_board_answers_leaves_it_serving_the_next(qemu_image):
+    """An unplugged cable: the host resets its connection while the QEMU board is still
+    answering a burst of packets (each unsynced packet is answered with a HELLO); the
+    answers after the reset are lost, nothing dies in the emulator, and the next host to
+    connect gets its handshake and the whole frame."""
+    from rasterjit.hw.emulator import Emulator
+    emu = Emulator(CONFIG, core="qemu", firmware=str(qemu_image))
+    died: list[BaseException] = []
+    hook, threading.excepthook = threading.excepthook, lambda a: died.append(a.exc_value)
+    urls: list[str] = []
+    t = threading.Thread(target=emu.serve_tcp, args=("127.0.0.1", 0, urls.append), daemon=True)
+    t.start()
+    try:
+        while not urls:
+            time.sleep(0.01)
+        host, port = urls[0].removeprefix("socket://").rsplit(":", 1)
+        burst = P.frame(P.build_body(P.T_RECT, 0, P.rect_payload(0, 0, 1, 1, 0, b"\x12\x34"))) * 400
+        for pause in (0.05, 0.005, 0.0):
+            s = socket.create_connection((host, int(port)), timeout=5)
+            s.sendall(burst)
+            time.sleep(pause)
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, struct.pack("ii", 1, 0))
+            s.close()   # with linger 0: a reset, so the board's next answer fails to send
+            time.sleep(0.2)
+        frame = gradient_frame(seed=13)
+        with Display(urls[0], timeout=10) as disp:
+            disp.show(frame)
+        c = emu.config
+        assert np.array_equal(emu.lcd.view_rgb565(c.width, c.height, c.x_offset, c.y_offset), frame)
+    finally:
+        threading.excepthook = hook
+        emu.stop()
+        t.join(5)
+        emu.device.close()
+    assert not died, died
 
 
 def test_map_file_sizes_agree_with_the_elf(qemu_image):
