@@ -259,8 +259,7 @@ def _fit_points_of(scene: Scene, w: World) -> np.ndarray:
     if scene.light is not None:
         pts.append(w.Ps[None])
         if scene.rays is not None and scene.cubes:
-            _, R, casts = w.top_shadow_points
-            pts.append(R[casts])
+            pts.append(w.ray_casts[1][4 * len(scene.cubes):])   # the shadow points
     if len(pts) == 1 and not scene.cubes and scene.ground is not None:
         pts.append(pl.ground_corners(scene.ground) / w.unit)
     return np.concatenate(pts) if len(pts) > 1 else pts[0]
@@ -269,8 +268,8 @@ def _fit_points_of(scene: Scene, w: World) -> np.ndarray:
 
 class World:
     """The camera-independent part of a scene's set-up, in normalised units: the cubes as
-    arrays, their top vertices' shadow points (eq. 1, 5) and their shadow polygons on the
-    ground (pipeline.ground_shadow_hulls).  Each part is computed when first needed; the
+    arrays, the ray casts through their top vertices (eq. 1, 5) and their shadow polygons on
+    the ground (pipeline.ground_shadow_hulls).  Each part is computed when first needed; the
     arrays are read-only, as :func:`world` shares them between frames."""
 
     def __init__(self, cubes: tuple[Cube, ...], light: Light | None, ground: Ground | None,
@@ -309,21 +308,11 @@ class World:
         return got
 
     @functools.cached_property
-    def top_shadow_points(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Every cube's four top vertices (4n, 3), their shadow points on the ground and which
-        of them cast one (the ray casts that `rays` draws); needs a light."""
-        top = pl.box_vertices(self.lo, self.hi)[:, 4:].reshape(-1, 3)
-        R, casts = pl.shadow_point(top, self.Ps, pl.shadow_lambda(top, self.Ps))
-        return _frozen(top), _frozen(R), _frozen(casts)
-
-    @functools.cached_property
     def ray_casts(self) -> tuple[np.ndarray, np.ndarray]:
-        """The ray casts `rays` draws, as world segments (from (n, 3), to (n, 3)): light ->
-        every top vertex, then vertex -> its shadow point for the vertices that cast one;
-        needs a light."""
-        top, R, casts = self.top_shadow_points
-        a = np.concatenate([np.broadcast_to(self.Ps, top.shape), top[casts]])
-        b = np.concatenate([top, R[casts]])
+        """The ray casts `rays` draws, as world segments (from (m, 3), to (m, 3)): light ->
+        every top vertex (4n), then vertex -> its shadow point for the vertices that cast
+        one (kernels.setup.ray_casts: pipeline.shadow_lambda, shadow_point); needs a light."""
+        a, b = ks.ray_casts(self.lo, self.hi, self.Ps)
         return _frozen(a), _frozen(b)
 
     @functools.cached_property

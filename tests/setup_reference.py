@@ -219,12 +219,20 @@ def _box_vertices(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     return pl.box_vertices(lo, hi)
 
 
+def _ray_casts(lo: np.ndarray, hi: np.ndarray, Ps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Light -> every top vertex, then vertex -> shadow point where one is cast (seed eqs. 5, 1)."""
+    top = pl.box_vertices(lo, hi)[:, 4:].reshape(-1, 3)
+    R, casts = pl.shadow_point(top, Ps, pl.shadow_lambda(top, Ps))
+    return (np.concatenate([np.broadcast_to(Ps, top.shape), top[casts]]),
+            np.concatenate([top, R[casts]]))
+
+
 class _World:
     """geometry.World's parts with the shadow polygons from pipeline.ground_shadow_hulls."""
 
     def __init__(self, w: geometry.World):
         self.lo, self.hi, self.K, self.Ps, self.unit, self.ground = w.lo, w.hi, w.K, w.Ps, w.unit, w.ground
-        self.ray_casts = w.ray_casts if w.Ps is not None else None
+        self.ray_casts = _ray_casts(w.lo, w.hi, w.Ps) if w.Ps is not None else None
 
     @property
     def shadow_polygons(self) -> list[np.ndarray]:

@@ -26,16 +26,16 @@ ROOT = Path(__file__).resolve().parent.parent
 SHADING_STAGES = {"raster_flat", "raster_gouraud", "raster_exact"}
 SHADOW_STAGES = {"fill_shadow", "shadow_rays"}
 POST_KERNELS = {"to_levels", "resolve"}
-#: The compiled set-up's stages (rasterjit.kernels.setup): faces, shadow outlines, segments
-#: (the kernels and the stage helpers they call).
+#: The compiled set-up's stages (rasterjit.kernels.setup): faces, shadow outlines, segments,
+#: the ray casts of a scene's [rays] (the kernels and the stage helpers they call).
 SETUP_KERNELS = {"faces_plain", "faces_in_view", "project_plain", "pack_faces", "outlines_plain",
-                 "outlines_in_view", "setup_segments"}
+                 "outlines_in_view", "setup_segments", "ray_casts"}
 #: The set-up's stage kernels that are not in rasterjit.kernels' namespace, which the probe
 #: reports too: the face and outline stages, the projection with and without clipping, the
-#: shadow hulls' kernels.
+#: shadow hulls' kernels, the ray casts.
 SETUP_STAGES = ("faces_plain", "faces_clipped", "faces_in_view", "screen_bounds", "project_plain",
                 "project_clipped", "pack_faces", "outlines_plain", "outlines_clipped",
-                "outlines_in_view", "_hulls_below", "_hulls_general", "_pack_hulls")
+                "outlines_in_view", "_hulls_below", "_hulls_general", "_pack_hulls", "ray_casts")
 #: What a scene compiles only when it needs it: clipping at the near plane or the guard band,
 #: the shadow of a cube reaching the light's height.
 COLD_PATHS = {"faces_clipped", "project_clipped", "_hulls_general"}

@@ -883,6 +883,42 @@ def _general_shadow(lo, hi, Ps, square, out):
     return k
 
 
+@njit(cache=CACHE, error_model=ERRORS)
+def ray_casts(lo, hi, Ps):
+    """The ray casts a scene's ``[rays]`` draws, as world segments a -> b: the light to each
+    box's four top vertices (4n, box by box), then each vertex that casts a shadow point on
+    the ground to that point (pipeline.shadow_lambda and shadow_point, seed eqs. 5 and 1,
+    with their roundings: lambda = n.(0 - P) / n.(P_s - P) with n the ground's normal; a
+    vertex casts one when the light is strictly above it and lambda is finite and <= 0)."""
+    n4 = 4 * lo.shape[0]
+    top = np.empty((n4, 3))
+    R = np.empty((n4, 3))
+    which = np.empty(n4, np.int64)
+    m = 0
+    for k in range(n4):
+        b, c = k // 4, 4 + k % 4
+        for a in range(3):
+            top[k, a] = lo[b, a] + BOX_CORNERS[c, a] * (hi[b, a] - lo[b, a])
+        pz = top[k, 2]
+        den = Ps[2] - pz
+        lam = (0.0 - pz) / den if den != 0.0 else math.nan
+        if math.isfinite(lam) and lam <= 0.0 and Ps[2] > pz:
+            for a in range(2):
+                R[m, a] = top[k, a] + lam * (Ps[a] - top[k, a])
+            R[m, 2] = 0.0
+            which[m] = k
+            m += 1
+    ra = np.empty((n4 + m, 3))
+    rb = np.empty((n4 + m, 3))
+    for k in range(n4):
+        for a in range(3):
+            ra[k, a], rb[k, a] = Ps[a], top[k, a]
+    for j in range(m):
+        for a in range(3):
+            ra[n4 + j, a], rb[n4 + j, a] = top[which[j], a], R[j, a]
+    return ra, rb
+
+
 def shadow_hulls(lo: np.ndarray, hi: np.ndarray, Ps: np.ndarray,
                  square: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Each box's shadow on the ground square from the point light Ps
