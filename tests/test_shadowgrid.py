@@ -285,8 +285,9 @@ def _slab_reference(p, d, lo, hi, t_min, t_max, ft):
 
 @pytest.mark.parametrize("ft", [np.float64, np.float32])
 def test_segment_hits_box_rejection_agrees_with_the_slab_test(ft):
-    """The bounding-box rejection before the slab test changes no answer, also for segments
-    that end on a slab's plane, lie in one, or run parallel to an axis."""
+    """The bounding-box rejection before the slab test changes no answer, nor does the
+    branchless form of the test that the ground's rays use (hits_box_lanes), also for
+    segments that end on a slab's plane, lie in one, or run parallel to an axis."""
     rng = np.random.default_rng(5)
     lo = np.array([[0.0, 0.0, 0.0]], ft)
     hi = np.array([[0.5, 0.25, 1.0]], ft)
@@ -306,6 +307,9 @@ def test_segment_hits_box_rejection_agrees_with_the_slab_test(ft):
             want = _slab_reference(p, d, lo[0], hi[0], t_min, t_max, ft)
             got = sg.segment_hits_box(p[0], p[1], p[2], d[0], d[1], d[2], lo, hi, 0, t_min, t_max)
             assert got == want, (p, q)
+            lanes = sg.hits_box_lanes(p[0], p[1], p[2], d[0], d[1], d[2], *lo[0], *hi[0], t_min,
+                                      t_max)
+            assert lanes == want, ("branchless", p, q)
             hits += want
     assert 200 < hits < 3800
 
@@ -399,3 +403,42 @@ def test_the_branch_free_map_test_decides_as_the_branching_one(ft):
     off = dims.copy()
     off[sg._MAP] = sg.MAP_OFF
     assert not _decisions(pf, df, geo, off, ulp).any()
+
+
+@pytest.mark.parametrize("ft", [np.float64, np.float32])
+@pytest.mark.parametrize("n, own", [(1, -1), (2, -1), (2, 0), (3, 1)])
+def test_rays_box_by_box_shadow_the_pixels_ray_by_ray_does(ft, n, own):
+    """The raster kernel's vectorised shadow rays of a run (_rays_lanes: every box in turn
+    over the run's columns) shadow exactly the marked pixels whose ray, tested alone
+    against every box but ``own`` (test_all), is blocked, and leave the others' shades."""
+    from helpers import python_callable
+    from rasterjit.kernels import raster
+    lanes = python_callable(raster._rays_lanes)
+    rng = np.random.default_rng(10 * n + own)
+    x0 = rng.uniform(-0.8, 0.4, n)      # boxes across the rays from the row to the light
+    lo = np.stack([x0, np.full(n, -0.05), rng.uniform(0.1, 0.3, n)], 1).astype(ft)
+    hi = (lo + np.array([0.25, 0.09, 0.1])).astype(ft)
+    W = 400
+    # pixel rays over the ground x in [-1, 1] along a row, some a little off it
+    cam = tuple(ft(v) for v in (0.0, 0.0, 1.0, -1.0, 0.05, -1.0, 2.0 / W, 0.0, 0.0, 0.0, 0.0, 0.0))
+    izr = (1.0 + rng.choice([0.0, 1e-7, -1e-7], W)).astype(ft)
+    L = np.array([0.2, -0.1, 0.8], ft)
+    mark = (rng.uniform(size=W) < 0.8).astype(np.uint8)
+    shr = rng.uniform(0.5, 1.0, W).astype(ft)
+    sr = np.zeros(W, np.bool_)
+    yc = ft(3.5)
+    eps = ft(1e-9 if ft is np.float64 else 1e-4)
+    t_min, t_max = eps, ft(1) - eps
+    want_sr = np.zeros(W, np.bool_)
+    for col in range(W):
+        px, py, pz = raster.surface_point(col, izr[col], yc, cam, ft)
+        if mark[col] and sg.test_all(px, py, pz, L[0] - px, L[1] - py, L[2] - pz, own, lo, hi,
+                                     t_min, t_max):
+            want_sr[col] = True
+    want_shr = np.where(want_sr, ft(0), shr)
+    lanes(5, W - 3, mark, own, izr, shr, sr, yc, cam, L[0], L[1], L[2], lo, hi, t_min, t_max, ft)
+    want_sr[:5] = want_sr[W - 3:] = False
+    want_shr[:5], want_shr[W - 3:] = shr[:5], shr[W - 3:]
+    np.testing.assert_array_equal(sr, want_sr)
+    np.testing.assert_array_equal(shr, want_shr)
+    assert 10 < want_sr.sum() < W - 10

@@ -41,7 +41,8 @@ from numba.cpython.unsafe.numbers import trailing_zeros
 from ..constants import (BILINEAR, EXACT, FLAT, I_LIMIT, IDS, NO_SHADOWS, PERSPECTIVE,  # noqa: F401
                          ROW_RUNS, SHADOW_POLYGONS, SHADOW_RAYS)
 from ._config import CACHE, ERRORS, borrow, helper, parallel_kernel
-from .shadowgrid import blocked_in, lit_by_map, map_bounds, map_on, marches, test_all
+from .shadowgrid import (blocked_in, hits_box_lanes, lit_by_map, map_bounds, map_on, marches,
+                         test_all)
 
 
 @helper()
@@ -365,8 +366,9 @@ def _shadow_rays_row(rs, rf, n_runs, izr, shr, sr, mark, yc, poly_id, K, sp, ray
     grid (kernels.shadowgrid.build): those it can hit, so the same pixels as testing every
     cube; a lit ground pixel under no cube's shadow casts no ray.  The row is walked run by
     run (row_runs): background runs, and a lone cube's own runs (no other box to meet), are
-    passed over whole.  ``mark``: a uint8 row buffer (the ground runs' undecided pixels).
-    ``rays``: geometry.Rays, the cubes and their grid."""
+    passed over whole; in a scene of few boxes (no march) a run's rays are tested box by
+    box in vectorised loops (_rays_lanes).  ``mark``: a uint8 row buffer (a run's pixels
+    left to test).  ``rays``: geometry.Rays, the cubes and their grid."""
     eye, light, ray0, ray_u, ray_v = sp.eye, sp.light, sp.ray0, sp.ray_u, sp.ray_v
     lo, hi, eps = rays.lo, rays.hi, rays.eps
     geo, dims, cells, items, gcells, gitems = rays.geo, rays.dims, rays.cells, rays.items, \
@@ -415,22 +417,82 @@ def _shadow_rays_row(rs, rf, n_runs, izr, shr, sr, mark, yc, poly_id, K, sp, ray
                 lit = (k0 * g > zero) | (k1 * g > zero) | (k2 * g > zero)
                 free = lit_by_map(px, py, pz, Lx - px, Ly - py, Lz - pz, pad, ax, ay, bx, by, ulp)
                 mark[col] = np.uint8(lit & (not free))
-            for col in range(a, b):
-                if mark[col] == 0:
-                    continue
-                px, py, pz = surface_point(col, izr[col], yc, cam, ft)
-                if test_all(px, py, pz, Lx - px, Ly - py, Lz - pz, -1, lo, hi, t_min, t_max):
-                    sr[col] = True
-                    shr[col] = zero
+            _rays_of_marked(a, b, mark, -1, izr, shr, sr, yc, cam, Lx, Ly, Lz, lo, hi, t_min,
+                            t_max, ft)
         else:
-            for col in range(rs[r], rs[r + 1]):
+            # few boxes: every lit pixel's ray against every box but its own, box by box
+            a, b = rs[r], rs[r + 1]
+            for col in range(U(a), U(b)):
                 g = shr[col]
-                if not (k0 * g > zero or k1 * g > zero or k2 * g > zero):
-                    continue
-                px, py, pz = surface_point(col, izr[col], yc, cam, ft)
-                if test_all(px, py, pz, Lx - px, Ly - py, Lz - pz, pid - 1, lo, hi, t_min, t_max):
-                    sr[col] = True
-                    shr[col] = zero
+                mark[col] = np.uint8((k0 * g > zero) | (k1 * g > zero) | (k2 * g > zero))
+            _rays_of_marked(a, b, mark, pid - 1, izr, shr, sr, yc, cam, Lx, Ly, Lz, lo, hi,
+                            t_min, t_max, ft)
+
+
+#: Up to this many boxes to test, a run's shadow rays are tested box by box in vectorised
+#: loops (_rays_lanes); beyond, ray by ray.
+LANES_MAX = 2
+
+
+@njit(cache=CACHE, inline="always", error_model=ERRORS)
+def _marked_span(mark, a, b):
+    """The columns c0:c1 of a..b from the first marked one to the last (c0 = c1: none)."""
+    c0, c1 = a, b
+    while c0 < c1 and mark[c0] == 0:
+        c0 += 1
+    while c1 > c0 and mark[c1 - 1] == 0:
+        c1 -= 1
+    return c0, c1
+
+
+@helper()
+def _rays_of_marked(a, b, mark, own, izr, shr, sr, yc, cam, Lx, Ly, Lz, lo, hi, t_min, t_max,
+                    ft):
+    """The shadow rays of the marked pixels of columns a:b (one run) against every box but
+    box ``own`` (-1: none): box by box in vectorised loops (_rays_lanes) when the boxes are
+    at most LANES_MAX, else ray by ray (test_all: its early exits win over many boxes, most
+    of them missed at the first bounding test).  sr[a:b] is False on entry."""
+    c0, c1 = _marked_span(mark, a, b)
+    if c0 >= c1:
+        return
+    if lo.shape[0] - (own >= 0) <= LANES_MAX:
+        _rays_lanes(c0, c1, mark, own, izr, shr, sr, yc, cam, Lx, Ly, Lz, lo, hi, t_min, t_max,
+                    ft)
+        return
+    zero = ft(0.0)
+    for col in range(c0, c1):
+        if mark[col] == 0:
+            continue
+        px, py, pz = surface_point(col, izr[col], yc, cam, ft)
+        if test_all(px, py, pz, Lx - px, Ly - py, Lz - pz, own, lo, hi, t_min, t_max):
+            sr[col] = True
+            shr[col] = zero
+
+
+@helper()
+def _rays_lanes(c0, c1, mark, own, izr, shr, sr, yc, cam, Lx, Ly, Lz, lo, hi, t_min, t_max, ft):
+    """The shadow rays of the marked pixels of columns c0:c1 (one run; a scene of few
+    boxes) against every box but box ``own`` (-1: none), box by box: for each box a loop
+    over the columns of the branchless slab test (shadowgrid.hits_box_lanes), which
+    vectorises, where rays tested one by one cost a few divisions and branches each.  The
+    same pixels as testing each marked pixel's ray against those boxes (test_all): the
+    same test of the same segment; a pixel is in shadow when it is marked and some box is
+    hit.  sr[c0:c1] is False on entry."""
+    zero = ft(0.0)
+    for k in range(lo.shape[0]):
+        if k == own:
+            continue
+        x0, y0, z0 = lo[k, 0], lo[k, 1], lo[k, 2]
+        x1, y1, z1 = hi[k, 0], hi[k, 1], hi[k, 2]
+        for col in range(U(c0), U(c1)):
+            px, py, pz = surface_point(col, izr[col], yc, cam, ft)
+            h = hits_box_lanes(px, py, pz, Lx - px, Ly - py, Lz - pz, x0, y0, z0, x1, y1, z1,
+                               t_min, t_max)
+            sr[col] = sr[col] | h
+    for col in range(U(c0), U(c1)):
+        s = sr[col] & (mark[col] != 0)
+        sr[col] = s
+        shr[col] = zero if s else shr[col]
 
 
 @helper()

@@ -104,6 +104,38 @@ def segment_hits_box(px, py, pz, dx, dy, dz, lo, hi, k, t_min, t_max):
     return True
 
 
+@njit(cache=CACHE, inline="always", error_model=ERRORS)
+def hits_box_lanes(px, py, pz, dx, dy, dz, x0, y0, z0, x1, y1, z1, t_min, t_max):
+    """:func:`segment_hits_box` of the box [x0, x1] x [y0, y1] x [z0, z1] written without a
+    branch, so a loop of it over a row's pixels vectorises: every axis's terms are computed
+    and joined by ``&`` and selects.  The same answer bit for bit: the same roundings in the
+    same order, and the early returns of the branching form only cut short what cannot
+    change it (t0 only grows and t1 only shrinks axis by axis, so t0 >= t1 after some axis
+    is t0 >= t1 at the end; an axis with d = 0 takes its own test, its quotients unused)."""
+    miss = ((x0 - px >= max(dx, 0.0)) | (x1 - px <= min(dx, 0.0))
+            | (y0 - py >= max(dy, 0.0)) | (y1 - py <= min(dy, 0.0))
+            | (z0 - pz >= max(dz, 0.0)) | (z1 - pz <= min(dz, 0.0)))
+    t0, t1, ok_x = _slab_lanes(px, dx, x0, x1, t_min, t_max)
+    t0, t1, ok_y = _slab_lanes(py, dy, y0, y1, t0, t1)
+    t0, t1, ok_z = _slab_lanes(pz, dz, z0, z1, t0, t1)
+    return (not miss) & ok_x & ok_y & ok_z & (t0 < t1)
+
+
+@njit(cache=CACHE, inline="always", error_model=ERRORS)
+def _slab_lanes(p, d, lo, hi, t0, t1):
+    """One axis of :func:`hits_box_lanes`: [t0, t1] narrowed to the slab lo..hi, and whether
+    the axis passes (d = 0: p strictly inside; else always, the interval deciding)."""
+    flat = d == 0.0
+    ta = (lo - p) / d          # unused where d = 0 (then inf or NaN: error_model numpy)
+    tb = (hi - p) / d
+    swap = ta > tb
+    a = tb if swap else ta
+    b = ta if swap else tb
+    t0 = t0 if flat else (a if a > t0 else t0)
+    t1 = t1 if flat else (b if b < t1 else t1)
+    return t0, t1, (not flat) | ((p > lo) & (p < hi))
+
+
 def empty() -> tuple:
     """The grid of no boxes (every ray tests every box: there are none), read-only like
     the grids :func:`build` returns once frozen."""
