@@ -10,7 +10,7 @@ import numpy as np
 from numba import njit, prange
 from numba import uint64 as U
 
-from rasterjit.kernels._config import CACHE, ERRORS, PARALLEL
+from rasterjit.kernels._config import CACHE, ERRORS, PARALLEL, borrow
 from rasterjit.kernels.raster import col_range, copy_into, span_cols
 
 #: Rows are dealt to the threads in this many interleaved stripes (stripe t has rows
@@ -43,13 +43,16 @@ def fill_flat(rgb, vx, vy, start, colors):
         r0[f], r1[f] = col_range(lo, hi, H)
     pattern = np.empty((STRIPES, 3 * W), np.uint8)
     for t in prange(STRIPES):
+        # borrowed (kernels._config.borrow): a call of span_cols with arrays that hold
+        # references costs an atomic increment and decrement an array, ~60 ns a row
+        vx_, vy_, start_, r0_, r1_ = borrow((vx, vy, start, r0, r1))
         row_colour = pattern[t]
         made = 0            # pixels of row_colour made, in the colour of polygon `of`
         of = -1
         for row in range(t, H, STRIPES):
             yc = row + 0.5
             for f in range(n):
-                c0, c1 = span_cols(vx, vy, start, r0, r1, f, row, yc, W)
+                c0, c1 = span_cols(vx_, vy_, start_, r0_, r1_, f, row, yc, W)
                 if c1 <= c0:
                     continue
                 if of < 0 or (colors[f, 0] != colors[of, 0] or colors[f, 1] != colors[of, 1]
