@@ -170,3 +170,19 @@ def test_the_plan_is_typed_and_in_the_kernels_precision():
             assert g.lines.colors.dtype == np.uint8 and g.lines.x0.dtype == np.float64
             assert g.shadow_mode == (rj.kernels.SHADOW_POLYGONS if shadows == "polygon" else rj.kernels.SHADOW_RAYS)
             assert (len(g.shadows.r0) > 0) == (shadows == "polygon")
+
+
+@pytest.mark.parametrize("Ps", [(0.1, -0.2, 0.9), (0.3, 0.3, 0.25), (0.0, 0.0, 0.1), (0.2, 0.1, -0.5)],
+                         ids=["above", "level_with_a_top", "between", "below_the_ground"])
+def test_ray_casts_are_pipelines_segments(Ps):
+    """The compiled ray casts (light -> top vertices, vertex -> shadow point where one is
+    cast) are pipeline.shadow_lambda's and shadow_point's, bit for bit, also with the light
+    level with a box's top (lambda undefined), between the boxes' tops, or below the ground."""
+    from setup_reference import _ray_casts
+    lo = np.array([[-0.5, -0.4, 0.0], [0.1, 0.2, 0.05], [0.3, -0.3, 0.1]])
+    hi = np.array([[-0.2, -0.1, 0.25], [0.4, 0.5, 0.3], [0.45, -0.1, 0.2]])
+    Ps = np.array(Ps)
+    got, want = ks.ray_casts(lo, hi, Ps), _ray_casts(lo, hi, Ps)
+    for g, w in zip(got, want):
+        np.testing.assert_array_equal(g, w)
+    assert len(got[0]) >= 12
