@@ -8,6 +8,7 @@ run, and the image sizes.
 """
 from __future__ import annotations
 
+import contextlib
 import importlib.util
 import re
 import socket
@@ -181,24 +182,32 @@ def test_budget_counts_instructions_on_the_emulated_core(qemu_image):
     assert slow["max_baud"] < 921600 and slow["spi_us_per_packet"] > slow["cpu_us_per_packet"]
 
 
-def test_stack_high_water_after_a_fault_injected_run(qemu_image):
-    from rasterjit.hw.emulator import Emulator, FaultConfig
-    emu = Emulator(CONFIG, faults=FaultConfig(corrupt=0.002, drop=0.002, seed=5), core="qemu", firmware=str(qemu_image))
+@contextlib.contextmanager
+def served_over_tcp(emu):
+    """The emulator serving TCP on a free local port, in a thread: yields its socket://
+    URL; stopped and its device closed afterwards."""
     urls: list[str] = []
     t = threading.Thread(target=emu.serve_tcp, args=("127.0.0.1", 0, urls.append), daemon=True)
     t.start()
     try:
         while not urls:
             time.sleep(0.01)
-        base = gradient_frame(seed=4)
-        with Display(urls[0], timeout=10) as disp:
-            for i in range(8):
-                disp.show(moving_square(i, base))
-        stats = emu.stats()
+        yield urls[0]
     finally:
         emu.stop()
         t.join(5)
         emu.device.close()
+
+
+def test_stack_high_water_after_a_fault_injected_run(qemu_image):
+    from rasterjit.hw.emulator import Emulator, FaultConfig
+    emu = Emulator(CONFIG, faults=FaultConfig(corrupt=0.002, drop=0.002, seed=5), core="qemu", firmware=str(qemu_image))
+    with served_over_tcp(emu) as url:
+        base = gradient_frame(seed=4)
+        with Display(url, timeout=10) as disp:
+            for i in range(8):
+                disp.show(moving_square(i, base))
+        stats = emu.stats()
     assert stats["faults"]["corrupted"] + stats["faults"]["dropped"] > 0
     board = stats["board"]
     assert 128 < board["stack_high_water"] < board["stack_bytes"] // 2, board
@@ -213,32 +222,30 @@ def test_a_host_that_hangs_up_while_the_board_answers_leaves_it_serving_the_next
     emu = Emulator(CONFIG, core="qemu", firmware=str(qemu_image))
     died: list[BaseException] = []
     hook, threading.excepthook = threading.excepthook, lambda a: died.append(a.exc_value)
-    urls: list[str] = []
-    t = threading.Thread(target=emu.serve_tcp, args=("127.0.0.1", 0, urls.append), daemon=True)
-    t.start()
     try:
-        while not urls:
-            time.sleep(0.01)
-        host, port = urls[0].removeprefix("socket://").rsplit(":", 1)
-        burst = P.frame(P.build_body(P.T_RECT, 0, P.rect_payload(0, 0, 1, 1, 0, b"\x12\x34"))) * 400
-        for pause in (0.05, 0.005, 0.0):
-            s = socket.create_connection((host, int(port)), timeout=5)
-            s.sendall(burst)
-            time.sleep(pause)
-            s.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, struct.pack("ii", 1, 0))
-            s.close()   # with linger 0: a reset, so the board's next answer fails to send
-            time.sleep(0.2)
-        frame = gradient_frame(seed=13)
-        with Display(urls[0], timeout=10) as disp:
-            disp.show(frame)
-        c = emu.config
-        assert np.array_equal(emu.lcd.view_rgb565(c.width, c.height, c.x_offset, c.y_offset), frame)
+        with served_over_tcp(emu) as url:
+            _hang_up_then_show(emu, url)
     finally:
         threading.excepthook = hook
-        emu.stop()
-        t.join(5)
-        emu.device.close()
     assert not died, died
+
+
+def _hang_up_then_show(emu, url: str) -> None:
+    """Bursts of packets, each connection reset while the board answers; then a frame."""
+    host, port = url.removeprefix("socket://").rsplit(":", 1)
+    burst = P.frame(P.build_body(P.T_RECT, 0, P.rect_payload(0, 0, 1, 1, 0, b"\x12\x34"))) * 400
+    for pause in (0.05, 0.005, 0.0):
+        s = socket.create_connection((host, int(port)), timeout=5)
+        s.sendall(burst)
+        time.sleep(pause)
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, struct.pack("ii", 1, 0))
+        s.close()   # with linger 0: a reset, so the board's next answer fails to send
+        time.sleep(0.2)
+    frame = gradient_frame(seed=13)
+    with Display(url, timeout=10) as disp:
+        disp.show(frame)
+    c = emu.config
+    assert np.array_equal(emu.lcd.view_rgb565(c.width, c.height, c.x_offset, c.y_offset), frame)
 
 
 def test_map_file_sizes_agree_with_the_elf(qemu_image):
