@@ -366,8 +366,8 @@ def _shadow_rays_row(rs, rf, n_runs, izr, shr, sr, mark, yc, poly_id, K, sp, ray
     grid (kernels.shadowgrid.build): those it can hit, so the same pixels as testing every
     cube; a lit ground pixel under no cube's shadow casts no ray.  The row is walked run by
     run (row_runs): background runs, and a lone cube's own runs (no other box to meet), are
-    passed over whole; in a scene of few boxes (no march) a run's rays are tested box by
-    box in vectorised loops (_rays_lanes).  ``mark``: a uint8 row buffer (a run's pixels
+    passed over whole; where a run's rays have one or two boxes to test (LANES_MAX) they are
+    tested box by box in vectorised loops (_rays_lanes).  ``mark``: a uint8 row buffer (a run's pixels
     left to test).  ``rays``: geometry.Rays, the cubes and their grid."""
     eye, light, ray0, ray_u, ray_v = sp.eye, sp.light, sp.ray0, sp.ray_u, sp.ray_v
     lo, hi, eps = rays.lo, rays.hi, rays.eps
@@ -420,7 +420,7 @@ def _shadow_rays_row(rs, rf, n_runs, izr, shr, sr, mark, yc, poly_id, K, sp, ray
             _rays_of_marked(a, b, mark, -1, izr, shr, sr, yc, cam, Lx, Ly, Lz, lo, hi, t_min,
                             t_max, ft)
         else:
-            # few boxes: every lit pixel's ray against every box but its own, box by box
+            # few boxes (no march): every lit pixel's ray against every box but its own
             a, b = rs[r], rs[r + 1]
             for col in range(U(a), U(b)):
                 g = shr[col]
