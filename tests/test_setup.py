@@ -11,7 +11,7 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from helpers import python_callable
-from setup_reference import reference
+from setup_reference import _ray_casts, reference
 from test_extremes import SCENES, any_scene, scene
 
 import rasterjit as rj
@@ -178,7 +178,6 @@ def test_ray_casts_are_pipelines_segments(Ps):
     """The compiled ray casts (light -> top vertices, vertex -> shadow point where one is
     cast) are pipeline.shadow_lambda's and shadow_point's, bit for bit, also with the light
     level with a box's top (lambda undefined), between the boxes' tops, or below the ground."""
-    from setup_reference import _ray_casts
     lo = np.array([[-0.5, -0.4, 0.0], [0.1, 0.2, 0.05], [0.3, -0.3, 0.1]])
     hi = np.array([[-0.2, -0.1, 0.25], [0.4, 0.5, 0.3], [0.45, -0.1, 0.2]])
     Ps = np.array(Ps)

@@ -891,34 +891,23 @@ def ray_casts(lo, hi, Ps):
     with their roundings: lambda = n.(0 - P) / n.(P_s - P) with n the ground's normal; a
     vertex casts one when the light is strictly above it and lambda is finite and <= 0)."""
     n4 = 4 * lo.shape[0]
-    m = 0
-    for k in range(n4):
-        m += _top_vertex_casts(lo, hi, Ps, k)[3]
-    ra = np.empty((n4 + m, 3))
-    rb = np.empty((n4 + m, 3))
+    ra = np.empty((2 * n4, 3))   # room for every vertex casting; the segments are the first j
+    rb = np.empty((2 * n4, 3))
     j = n4
     for k in range(n4):
-        x, y, z, casts, lam = _top_vertex_casts(lo, hi, Ps, k)
+        b, c = k // 4, 4 + k % 4
+        x = lo[b, 0] + BOX_CORNERS[c, 0] * (hi[b, 0] - lo[b, 0])
+        y = lo[b, 1] + BOX_CORNERS[c, 1] * (hi[b, 1] - lo[b, 1])
+        z = lo[b, 2] + BOX_CORNERS[c, 2] * (hi[b, 2] - lo[b, 2])
         ra[k, 0], ra[k, 1], ra[k, 2] = Ps[0], Ps[1], Ps[2]
         rb[k, 0], rb[k, 1], rb[k, 2] = x, y, z
-        if casts:
+        den = Ps[2] - z
+        lam = (0.0 - z) / den if den != 0.0 else math.nan
+        if lam <= 0.0 and Ps[2] > z and abs(lam) < math.inf:
             ra[j, 0], ra[j, 1], ra[j, 2] = x, y, z
             rb[j, 0], rb[j, 1], rb[j, 2] = x + lam * (Ps[0] - x), y + lam * (Ps[1] - y), 0.0
             j += 1
-    return ra, rb
-
-
-@njit(cache=CACHE, inline="always", error_model=ERRORS)
-def _top_vertex_casts(lo, hi, Ps, k):
-    """Top vertex k of ray_casts (box k // 4, corner 4 + k % 4), whether it casts a shadow
-    point and its lambda."""
-    b, c = k // 4, 4 + k % 4
-    x = lo[b, 0] + BOX_CORNERS[c, 0] * (hi[b, 0] - lo[b, 0])
-    y = lo[b, 1] + BOX_CORNERS[c, 1] * (hi[b, 1] - lo[b, 1])
-    z = lo[b, 2] + BOX_CORNERS[c, 2] * (hi[b, 2] - lo[b, 2])
-    den = Ps[2] - z
-    lam = (0.0 - z) / den if den != 0.0 else math.nan
-    return x, y, z, lam <= 0.0 and Ps[2] > z and abs(lam) < math.inf, lam
+    return ra[:j], rb[:j]
 
 
 def shadow_hulls(lo: np.ndarray, hi: np.ndarray, Ps: np.ndarray,
