@@ -1,5 +1,6 @@
 """Start-up of a rendering command: Numba's registries loaded without importing scipy.linalg,
-and Numba's compile-time messages left uncoloured.
+Numba's compile-time messages left uncoloured, and Python's cycle collector paused while the
+command imports its modules.
 
 The first kernel a process loads from Numba's cache makes Numba load its lowering
 registries (``numba.core.cpu.CPUContext.load_additional_registries``, called by
@@ -18,6 +19,7 @@ command line's own processes only: a program that imports rasterjit as a library
 Numba's behaviour as it is (its own Numba code may use ``np.correlate``)."""
 from __future__ import annotations
 
+import gc
 import os
 import sys
 
@@ -54,3 +56,32 @@ def plain_numba_messages() -> bool:
         return False
     os.environ["NUMBA_DISABLE_ERROR_MESSAGE_HIGHLIGHTING"] = "1"
     return True
+
+
+_paused = False
+
+
+def pause_collection() -> bool:
+    """Pause Python's cycle collector while a command imports Numba and rasterjit; True if
+    it was paused here (it was running).  Importing Numba creates a few hundred thousand
+    objects that live as long as the process, and the collector, run every 700 new
+    objects, keeps walking them: ~0.2 s of a ~0.8 s ``rasterjit render`` here, to find no
+    garbage (imports make none).  :func:`resume_collection` starts it again."""
+    global _paused
+    if _paused or not gc.isenabled():
+        return False
+    gc.disable()
+    _paused = True
+    return True
+
+
+def resume_collection() -> None:
+    """Start the collector :func:`pause_collection` paused, with every object alive now
+    (the modules, Numba's registries) frozen out of its walks (``gc.freeze``): they stay
+    alive to the end, so later collections walk only the objects made after them.  Does
+    nothing if it was not paused."""
+    global _paused
+    if _paused:
+        _paused = False
+        gc.freeze()
+        gc.enable()

@@ -32,10 +32,11 @@ def render_options(args: argparse.Namespace) -> dict:
 
 
 def _render_to_png(scene: Scene, out: str, options: dict) -> None:
-    from ._startup import load_numba_registries_without_scipy_linalg
+    from ._startup import load_numba_registries_without_scipy_linalg, resume_collection
     from .render import render
 
     load_numba_registries_without_scipy_linalg()   # SciPy's import skipped: see _startup
+    resume_collection()                             # the imports done: see _startup
 
     frame = render(scene, **options)
     shading = options["shading"]
@@ -50,8 +51,11 @@ def _render_animation(scene: Scene, out: str, args: argparse.Namespace) -> None:
     """--animate: the orbit of `flash --animate`, rendered into a GIF, an APNG or numbered PNGs."""
     from tqdm import tqdm
 
+    from ._startup import resume_collection
     from .animate import animation_kind, orbit_scenes, write_animation
     from .render import render
+
+    resume_collection()   # the imports done: see _startup
 
     animation_kind(out)                         # a bad name fails before any frame is rendered
     frames = args.frames or DEFAULT_FRAMES
@@ -239,11 +243,14 @@ def _register_optional(sub) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from ._startup import plain_numba_messages
+    from ._startup import pause_collection, plain_numba_messages, resume_collection
     plain_numba_messages()   # before any command imports Numba: see _startup
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    pause_collection()       # while the command imports (rendering resumes it after)
     try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        if args.func not in (cmd_demo, cmd_render):
+            resume_collection()
         return int(args.func(args) or 0)
     except SceneError as e:
         print(f"rasterjit: error: {e}", file=sys.stderr)
@@ -254,6 +261,8 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("rasterjit: interrupted", file=sys.stderr)
         return 130
+    finally:
+        resume_collection()
 
 
 if __name__ == "__main__":

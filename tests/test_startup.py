@@ -93,3 +93,32 @@ print(repr(os.environ.get("NUMBA_DISABLE_ERROR_MESSAGE_HIGHLIGHTING")))
                 tmp_path)[-1] == "None"
     monkeypatch.setenv("NUMBA_DISABLE_ERROR_MESSAGE_HIGHLIGHTING", "")   # the user's: colours
     assert _run(code, tmp_path)[-1] == "''"
+
+
+def test_commands_import_with_the_collector_paused_and_leave_it_running(tmp_path):
+    """The collector is paused while a rendering command imports Numba and the renderer
+    (_startup.pause_collection), and runs again after every command: one that rendered,
+    one that failed, a --help; a caller's paused collector stays paused."""
+    code = """
+import gc, sys
+seen = {}
+def hook(event, args):
+    if event == "import" and args[0] in ("numba", "rasterjit.render") and args[0] not in seen:
+        seen[args[0]] = gc.isenabled()
+sys.addaudithook(hook)
+from rasterjit.cli import main
+assert main(["demo", "-o", "demo.png"]) == 0
+states = [seen["numba"], seen["rasterjit.render"], gc.isenabled()]
+assert main(["render", "missing.toml", "-o", "x.png"]) != 0
+states.append(gc.isenabled())
+try:
+    main(["--help"])
+except SystemExit:
+    pass
+states.append(gc.isenabled())
+gc.disable()
+assert main(["demo", "-o", "demo2.png"]) == 0
+print(*states, gc.isenabled())
+"""
+    assert _run(code, tmp_path)[-6:] == ["False", "False", "True", "True", "True", "False"]
+    assert (tmp_path / "demo2.png").read_bytes() == (tmp_path / "demo.png").read_bytes()
