@@ -247,7 +247,9 @@ def fill_case(width: int = 1920, height: int = 1080) -> Case:
     vx, vy = np.ascontiguousarray(tri[:, 0]), np.ascontiguousarray(tri[:, 1])
     start = np.array([0, 3], np.int64)
     colors = np.array([COLOR], np.uint8)
-    out.append(Contender("ours", lambda: fill_flat(rgb, vx, vy, start, colors)))
+    from numba import get_num_threads
+    workers = get_num_threads()   # one worker a thread, as the product's kernels
+    out.append(Contender("ours", lambda: fill_flat(rgb, vx, vy, start, colors, workers)))
     cv2 = _optional("cv2")
     if cv2 is not None:
         img = np.zeros((height, width, 3), np.uint8)

@@ -151,7 +151,7 @@ W, H = 1920, 1080
 def _ours_fill(tri: np.ndarray) -> np.ndarray:
     rgb = np.zeros((H, W, 3), np.uint8)
     fill_flat(rgb, np.ascontiguousarray(tri[:, 0]), np.ascontiguousarray(tri[:, 1]),
-              np.array([0, 3], np.int64), np.array([[255, 255, 255]], np.uint8))
+              np.array([0, 3], np.int64), np.array([[255, 255, 255]], np.uint8), 2)
     return rgb[..., 0] > 0
 
 

@@ -18,7 +18,8 @@ def _coverage(tris: np.ndarray, H: int, W: int) -> np.ndarray:
     start = np.array([0, 3], dtype=np.int64)
     for t in tris:
         img = np.zeros((H, W, 3), dtype=np.uint8)
-        fill_flat(img, t[:, 0].copy(), t[:, 1].copy(), start, np.array([[1, 0, 0]], dtype=np.uint8))
+        fill_flat(img, t[:, 0].copy(), t[:, 1].copy(), start, np.array([[1, 0, 0]], dtype=np.uint8),
+                  2)
         count += img[:, :, 0]
     return count
 
@@ -73,15 +74,33 @@ def test_huge_polygon_fills_the_screen_and_nothing_else():
     img = np.zeros((30, 40, 3), dtype=np.uint8)
     vx = np.array([-1e12, 1e12, 0.0])
     vy = np.array([1e12, 1e12, -1e12])
-    fill_flat(img, vx, vy, np.array([0, 3]), np.array([[9, 8, 7]], dtype=np.uint8))
+    fill_flat(img, vx, vy, np.array([0, 3]), np.array([[9, 8, 7]], dtype=np.uint8), 2)
     assert (img == [9, 8, 7]).all()
 
 
 def test_polygon_off_screen_writes_nothing():
     img = np.zeros((30, 40, 3), dtype=np.uint8)
     fill_flat(img, np.array([-50.0, -10, -30]), np.array([5.0, 5, 25]), np.array([0, 3]),
-              np.array([[255, 255, 255]], dtype=np.uint8))
+              np.array([[255, 255, 255]], dtype=np.uint8), 2)
     assert not img.any()
+
+
+def test_the_fill_is_the_same_for_any_number_of_workers():
+    """Rows dealt to 1, 2 or 5 workers (overlapping polygons of several colours, one drawn
+    over another: each worker keeps its own row of the colour) give the same image."""
+    rng = np.random.default_rng(8)
+    pts = rng.uniform(-20, 90, (12, 3, 2))
+    vx, vy = pts[:, :, 0].ravel().copy(), pts[:, :, 1].ravel().copy()
+    start = np.arange(0, 37, 3)
+    colors = rng.integers(0, 4, (12, 3)).astype(np.uint8)   # repeated colours too
+    imgs = []
+    for workers in (1, 2, 5):
+        img = np.zeros((61, 73, 3), dtype=np.uint8)
+        fill_flat(img, vx, vy, start, colors, workers)
+        imgs.append(img)
+    assert imgs[0].any()
+    for img in imgs[1:]:
+        np.testing.assert_array_equal(img, imgs[0])
 
 
 def _along_x_scene(cubes, **kw):
@@ -464,13 +483,92 @@ def _ids_pass(polys: geometry.Polygons, H: int, W: int) -> np.ndarray:
     return face
 
 
+def _row_span(vx, vy, s, e, yc):
+    """The fill rule row by row, plainly (in the arrays' precision): the left and right
+    crossings of the row y = yc with the convex polygon s:e, as (xl, tl, al, bl, xr, tr, ar,
+    br) with the crossed edges' canonical (top, bottom) vertices and the fraction t along
+    them, or None when the row misses it.  An edge (a, b) in canonical order (by y, then x)
+    crosses rows vy[a] <= yc < vy[b]; of crossings at the same x the first edge's is kept."""
+    left = right = None
+    for i in range(s, e):
+        a, b = i, (i + 1 if i + 1 < e else s)
+        if vy[b] < vy[a] or (vy[b] == vy[a] and vx[b] < vx[a]):
+            a, b = b, a
+        if vy[a] <= yc < vy[b]:
+            t = (yc - vy[a]) / (vy[b] - vy[a])
+            x = vx[a] + t * (vx[b] - vx[a])
+            if left is None or x < left[0]:
+                left = (x, t, a, b)
+            if right is None or x > right[0]:
+                right = (x, t, a, b)
+    if left is None or not left[0] < right[0]:
+        return None
+    return (*left, *right)
+
+
+def _random_polygons(rng, n, H, ft):
+    """Convex polygons (triangles and quads) for the crossings' tests: vertices on pixel
+    centres and rows, shared coordinates, horizontal edges, slivers and huge ones."""
+    polys = []
+    for k in range(n):
+        m = 3 + k % 2
+        kind = k % 5
+        if kind == 0:      # vertices on pixel centres and on row boundaries
+            p = rng.integers(-3, H + 3, (m, 2)) + rng.choice([0.0, 0.5], (m, 2))
+        elif kind == 1:    # an axis-aligned box: two horizontal edges
+            x0, y0 = rng.uniform(-5, H, 2)
+            w, h = rng.uniform(0.2, 9, 2)
+            p = np.array([[x0, y0], [x0 + w, y0], [x0 + w, y0 + h], [x0, y0 + h]])[:m]
+        elif kind == 2:    # huge
+            p = rng.uniform(-1e9, 1e9, (m, 2))
+        else:
+            p = rng.uniform(-4, H + 4, (m, 2))
+        c = p.mean(axis=0)
+        p = p[np.argsort(np.arctan2(p[:, 1] - c[1], p[:, 0] - c[0]))]   # convex for m = 3, 4 boxes
+        polys.append(p.astype(ft))
+    vx = np.ascontiguousarray(np.concatenate([p[:, 0] for p in polys]))
+    vy = np.ascontiguousarray(np.concatenate([p[:, 1] for p in polys]))
+    start = np.concatenate([[0], np.cumsum([len(p) for p in polys])]).astype(np.int64)
+    ymin = np.array([p[:, 1].min() for p in polys], np.float64)
+    ymax = np.array([p[:, 1].max() for p in polys], np.float64)
+    r0 = np.clip(np.ceil(ymin - 0.5), -2, H + 2).astype(np.int64)
+    r1 = np.clip(np.ceil(ymax - 0.5), -2, H + 2).astype(np.int64) + rng.integers(0, 2, n)
+    return vx, vy, start, r0, r1
+
+
+@pytest.mark.parametrize("ft", [np.float64, np.float32])
+def test_crossings_edge_by_edge_are_the_row_by_row_ones_bit_for_bit(ft):
+    """row_crossings (edge by edge, every polygon's rows at once) gives every row of every
+    polygon the crossings, fractions and edges of the plain row-by-row statement of the
+    fill rule (_row_span), bit for bit, and no span where that finds none."""
+    from rasterjit.kernels import raster
+    crossings_of = python_callable(raster.row_crossings)
+    rng = np.random.default_rng(4)
+    H = 23
+    vx, vy, start, r0, r1 = _random_polygons(rng, 300, H, ft)
+    base, xs, es = crossings_of(vx, vy, start, r0, r1, H, True, ft)
+    assert xs.dtype == ft
+    spans = 0
+    for f in range(len(r0)):
+        for row in range(max(r0[f], 0), min(r1[f], H)):
+            want = _row_span(vx, vy, start[f], start[f + 1], ft(row) + ft(0.5))
+            j = base[f] + row
+            if want is None:
+                assert not xs[0, j] < xs[2, j], (f, row)
+                continue
+            spans += 1
+            xl, tl, al, bl, xr, tr, ar, br = want
+            got = (xs[0, j], xs[1, j], es[0, j], es[1, j], xs[2, j], xs[3, j], es[2, j], es[3, j])
+            assert got == (xl, tl, al, bl, xr, tr, ar, br), (f, row, got, want)
+    assert spans > 1000
+
+
 def test_binned_depth_test_equals_every_polygon_on_every_row():
     """The binned depth test (each row visits its bin) gives the face buffer of the simple
-    one that tries every polygon on every row (written here with the kernels' own span and
-    depth functions), on many small overlapping quads, some at exactly equal depth."""
-    from rasterjit.kernels.raster import depth_row
-    from rasterjit.kernels import raster
-    span_cols = python_callable(raster.span_cols)
+    one that tries every polygon on every row (written here with the plain row-by-row fill
+    rule and the kernels' column and depth functions), on many small overlapping quads,
+    some at exactly equal depth."""
+    from rasterjit.kernels.raster import col_range, depth_row
     rng = np.random.default_rng(11)
     H, W = 29, 43
     n = 200
@@ -487,7 +585,10 @@ def test_binned_depth_test_equals_every_polygon_on_every_row():
         yc = row + 0.5
         best = np.zeros(W)
         for f in range(n):
-            c0, c1 = span_cols(p.vx, p.vy, p.start, p.r0, p.r1, f, row, yc, W)
+            span = _row_span(p.vx, p.vy, p.start[f], p.start[f + 1], yc)
+            if not p.r0[f] <= row < p.r1[f] or span is None:
+                continue
+            c0, c1 = col_range(span[0], span[4], W)
             A, B = depth_row(p.plane, f, yc)
             for col in range(c0, c1):
                 iz = A * (col + 0.5) + B

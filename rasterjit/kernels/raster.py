@@ -46,34 +46,83 @@ from .shadowgrid import (blocked_in, hits_box_lanes, lit_by_map, map_bounds, map
 
 
 @helper()
-def row_span(vx, vy, s, e, yc):
-    """Left and right crossings of the row y = yc with the convex polygon s:e.
+def row_crossings(vx, vy, start, r0, r1, H, edges, ft):
+    """The left and right crossings of every polygon with the centre line y = row + 0.5 of
+    each of its rows (r0[f]:r1[f], clipped to 0:H), computed edge by edge (llvmpipe's
+    set-up of edge equations, here the crossings themselves): for each edge a loop over its
+    rows without a branch, which vectorises, where a row-by-row walk of a polygon's edges
+    cost ~40 ns a row.
 
-    Returns (ok, xl, al, bl, tl, xr, ar, br, tr): the crossing x, the edge's top and bottom
-    vertex indices and the fraction t along the edge from its top, for the left and right
-    crossing; ok is False when the row misses the polygon."""
-    xl = xr = vx[s]
-    found = False
-    al = bl = ar = br = s
-    tl = tr = yc - yc
-    for i in range(s, e):
-        j = i + 1
-        if j == e:
-            j = s
-        a, b = i, j
-        if vy[b] < vy[a] or (vy[b] == vy[a] and vx[b] < vx[a]):
-            a, b = b, a
-        ay = vy[a]
-        by = vy[b]
-        if ay <= yc and yc < by:
-            t = (yc - ay) / (by - ay)
-            x = vx[a] + t * (vx[b] - vx[a])
-            if not found or x < xl:
-                xl, al, bl, tl = x, a, b, t
-            if not found or x > xr:
-                xr, ar, br, tr = x, a, b, t
-            found = True
-    return found and xl < xr, xl, al, bl, tl, xr, ar, br, tr
+    Returns (base, xs, es): polygon f's crossings with row ``row`` are at ``j = base[f] +
+    row``: ``xs[0, j]``, ``xs[2, j]`` the left and right crossing x and ``xs[1, j]``,
+    ``xs[3, j]`` the fraction t along the crossed edge from its top vertex, and, when
+    ``edges``, ``es[:, j]`` the left edge's top and bottom vertex indices and the right
+    edge's (es has no columns otherwise); the row misses the polygon unless xl < xr.
+
+    An edge crosses the rows whose centre yc satisfies y_top <= yc < y_bottom, its
+    endpoints taken in the canonical order (by y, then x), at t = (yc - y_top) / (y_bottom
+    - y_top), x = x_top + t (x_bottom - x_top): two polygons sharing an edge get the
+    bit-identical crossing (the fill rule, see the module's docstring).  Of edges crossing
+    a row at the same x, the first in the polygon's order is kept."""
+    n = len(r0)
+    base = np.empty(n, np.int64)
+    total = 0
+    for f in range(n):
+        a = min(max(r0[f], 0), H)
+        b = max(min(max(r1[f], 0), H), a)
+        base[f] = total - a
+        total += b - a
+    xs = np.empty((4, total), ft)
+    es = np.empty((4, total if edges else 0), np.int64)
+    half = ft(0.5)
+    inf = ft(np.inf)
+    zero = ft(0.0)
+    for j in range(U(total)):   # every row misses the polygon until an edge crosses it
+        xs[0, j] = inf
+        xs[1, j] = zero
+        xs[2, j] = -inf
+        xs[3, j] = zero
+    for f in range(n):
+        a = min(max(r0[f], 0), H)
+        b = max(min(max(r1[f], 0), H), a)
+        s, e = start[f], start[f + 1]
+        for i in range(s, e):
+            k = i + 1 if i + 1 < e else s
+            ta, tb = i, k
+            if vy[tb] < vy[ta] or (vy[tb] == vy[ta] and vx[tb] < vx[ta]):
+                ta, tb = tb, ta
+            ay = vy[ta]
+            by = vy[tb]
+            ax = vx[ta]
+            dx = vx[tb] - ax
+            dy = by - ay
+            # the rows the edge may cross, one more each side than its ends' rows (the
+            # loop tests each row exactly); clamped in floating point, as col_range does
+            lo = min(max(ay - ft(1.0), ft(-1.0)), ft(H + 1))
+            hi = min(max(by + ft(1.0), ft(-1.0)), ft(H + 1))
+            ra = max(a, math.ceil(lo))
+            rb = min(b, math.ceil(hi))
+            if rb <= ra:
+                continue
+            j0 = U(base[f] + ra)
+            for q in range(U(rb - ra)):
+                yc = ft(np.int32(ra + np.int64(q))) + half
+                t = (yc - ay) / dy
+                x = ax + t * dx
+                inside = (ay <= yc) & (yc < by)
+                j = j0 + q
+                left = inside & (x < xs[0, j])
+                right = inside & (x > xs[2, j])
+                xs[0, j] = x if left else xs[0, j]
+                xs[1, j] = t if left else xs[1, j]
+                xs[2, j] = x if right else xs[2, j]
+                xs[3, j] = t if right else xs[3, j]
+                if edges:
+                    es[0, j] = ta if left else es[0, j]
+                    es[1, j] = tb if left else es[1, j]
+                    es[2, j] = ta if right else es[2, j]
+                    es[3, j] = tb if right else es[3, j]
+    return base, xs, es
 
 
 @njit(cache=CACHE, inline="always", error_model=ERRORS)
@@ -99,14 +148,16 @@ def col_range(xl, xr, width):
 # SHADOW_POLYGONS, SHADOW_RAYS) of :func:`rasterize`: see rasterjit.constants.
 
 
-@helper()
-def span_cols(vx, vy, start, r0, r1, f, row, yc, width):
-    """Columns c0:c1 of the row `row` (centre y = yc) whose centres polygon f covers (its row
-    range r0[f]:r1[f] and its span on the row, clipped to the screen); (0, 0) if none."""
-    if row < r0[f] or row >= r1[f]:
-        return 0, 0
-    ok, xl, al, bl, tl, xr, ar, br, tr = row_span(vx, vy, start[f], start[f + 1], yc)
-    if not ok:
+@njit(cache=CACHE, inline="always", error_model=ERRORS)
+def crossing_cols(crossings, f, row, width):
+    """Columns c0:c1 of row `row` whose centres polygon f covers, from its crossings
+    (row_crossings: the row must be in the polygon's rows), clipped to the screen; c0 >= c1
+    if none."""
+    base, xs, es = crossings
+    j = base[f] + row
+    xl = xs[0, j]
+    xr = xs[2, j]
+    if not xl < xr:
         return 0, 0
     return col_range(xl, xr, width)
 
@@ -161,8 +212,8 @@ def row_runs(fr, rs, rf, mask):
 
 
 @helper()
-def shade_row(mode, rs, rf, n_runs, out, yc, vx, vy, start, plane, vI, pscale, value, n_dot_r, sp,
-              spans, ft):
+def shade_row(mode, rs, rf, n_runs, out, row, yc, plane, vI, pscale, value, n_dot_r, sp,
+              crossings, ft):
     """The diffuse factor ``shade`` = cos(phi)/|r|^2 (seed eq. 3 without K) of every pixel of
     one row, from the polygon that is visible there (the runs of :func:`row_runs`; ``out``
     is left as it was on background and in mode IDS).
@@ -179,8 +230,8 @@ def shade_row(mode, rs, rf, n_runs, out, yc, vx, vy, start, plane, vI, pscale, v
       plane, so it comes per polygon (n_dot_r[f]): a face edge-on to the light is unlit
       exactly, not by the rounding of each pixel; 0 where the face turns away.
     The per-polygon set-up is paid once a run; BILINEAR and PERSPECTIVE read the polygon's
-    crossings with the row from ``spans`` = (spf, spi, bin), which the depth test kept
-    (_nearest_polygons, span_of).  vI, pscale, value and n_dot_r are sp's
+    crossings with the row (y = yc, row ``row``) from ``crossings`` (row_crossings, with
+    the crossed edges).  vI, pscale, value and n_dot_r are sp's
     arrays, as arguments: the ones a mode does not read are None (geometry.Shading), and
     Numba prunes the branches that test them before typing, so a build holds one mode."""
     eye, light, ray0, ray_u, ray_v = sp.eye, sp.light, sp.ray0, sp.ray_u, sp.ray_v
@@ -221,10 +272,10 @@ def shade_row(mode, rs, rf, n_runs, out, yc, vx, vy, start, plane, vI, pscale, v
                     g = nr / (math.sqrt(d2) * d2)
                     out[c] = g if g < limit else limit
         elif vI is not None:                    # BILINEAR, PERSPECTIVE
-            spf, spi, bin_ = spans
-            j = span_of(bin_, f)
-            xl, tl, xr, tr = spf[j, 0], spf[j, 1], spf[j, 2], spf[j, 3]
-            al, bl, ar, br = spi[j, 0], spi[j, 1], spi[j, 2], spi[j, 3]
+            base, xs, es = crossings
+            j = base[f] + row
+            xl, tl, xr, tr = xs[0, j], xs[1, j], xs[2, j], xs[3, j]
+            al, bl, ar, br = es[0, j], es[1, j], es[2, j], es[3, j]
             l0 = vI[al] + tl * (vI[bl] - vI[al])
             d0 = vI[ar] + tr * (vI[br] - vI[ar]) - l0
             inv_w = one / (xr - xl)
@@ -236,21 +287,6 @@ def shade_row(mode, rs, rf, n_runs, out, yc, vx, vy, start, plane, vI, pscale, v
                 t = min(max(t, zero), one)
                 s = one / ((A * xc + B) * ps) if pscale is not None else one
                 out[c] = (l0 + t * d0) * s
-
-
-@njit(cache=CACHE, inline="always", error_model=ERRORS)
-def span_of(bin_, f):
-    """Where polygon f is in a row's bin (bin_rows: its polygons in increasing order), found
-    by bisection: its place in the depth test's span buffers (_nearest_polygons)."""
-    lo = 0
-    hi = len(bin_)
-    while lo < hi:
-        mid = (lo + hi) >> 1
-        if bin_[mid] < f:
-            lo = mid + 1
-        else:
-            hi = mid
-    return lo
 
 
 @helper()
@@ -282,14 +318,11 @@ def bin_rows(r0, r1, H):
 
 
 @helper()
-def _nearest_polygons(fr, izr, row, yc, vx, vy, start, r0, r1, plane, first, items, vI, spf, spi,
-                      ft):
+def _nearest_polygons(fr, izr, row, yc, plane, first, items, crossings, ft):
     """The depth test of one row: fr[col] = the polygon nearest the eye at the pixel centre
     (largest 1/z_v; the first one drawn on a tie), -1 where none; izr its 1/z_v (0: none).
-    It visits the row's bin (items[first[row]:first[row + 1]], bin_rows), in drawing order.
-    For the interpolated shadings (vI, the corner values, not None) it keeps each polygon's
-    crossings with the row (row_span's xl, tl, xr, tr and al, bl, ar, br) in spf and spi at
-    its place in the bin, for shade_row (span_of)."""
+    It visits the row's bin (items[first[row]:first[row + 1]], bin_rows), in drawing order,
+    each polygon's span from its crossings with the row (row_crossings)."""
     W = len(fr)
     half = ft(0.5)
     for col in range(U(W)):
@@ -297,16 +330,7 @@ def _nearest_polygons(fr, izr, row, yc, vx, vy, start, r0, r1, plane, first, ite
         izr[col] = 0.0
     for k in range(first[row], first[row + 1]):
         f = items[k]
-        if row < r0[f] or row >= r1[f]:
-            continue
-        ok, xl, al, bl, tl, xr, ar, br, tr = row_span(vx, vy, start[f], start[f + 1], yc)
-        if not ok:
-            continue
-        if vI is not None:
-            j = k - first[row]
-            spf[j, 0], spf[j, 1], spf[j, 2], spf[j, 3] = xl, tl, xr, tr
-            spi[j, 0], spi[j, 1], spi[j, 2], spi[j, 3] = al, bl, ar, br
-        c0, c1 = col_range(xl, xr, W)
+        c0, c1 = crossing_cols(crossings, f, row, W)
         if c0 >= c1:
             continue
         A, B = depth_row(plane, f, yc)
@@ -318,17 +342,16 @@ def _nearest_polygons(fr, izr, row, yc, vx, vy, start, r0, r1, plane, first, ite
 
 
 @helper()
-def _shadow_polygons_row(rs, rf, n_runs, shr, sr, row, yc, poly_id, spoly, first, items):
+def _shadow_polygons_row(rs, rf, n_runs, shr, sr, row, poly_id, first, items, crossings):
     """Shadow polygons on the ground: visible ground pixels (polygon id 0) of the row inside
     one receive no direct light (shade 0) and are marked in the shadow mask; the row visits
-    its bin of shadow polygons (items[first[row]:first[row + 1]], bin_rows), and each
-    shadow span the row's ground runs (row_runs) it overlaps, so the pixel loops are plain
-    fills."""
-    svx, svy, sstart, sr0, sr1 = spoly.vx, spoly.vy, spoly.start, spoly.r0, spoly.r1
+    its bin of shadow polygons (items[first[row]:first[row + 1]], bin_rows; their crossings
+    with the row from row_crossings), and each shadow span the row's ground runs
+    (row_runs) it overlaps, so the pixel loops are plain fills."""
     W = rs[n_runs]
     for k in range(first[row], first[row + 1]):
         s = items[k]
-        c0, c1 = span_cols(svx, svy, sstart, sr0, sr1, s, row, yc, W)
+        c0, c1 = crossing_cols(crossings, s, row, W)
         if c0 >= c1:
             continue
         for r in range(n_runs):
@@ -583,9 +606,7 @@ class Runs(NamedTuple):
 
 class RowBuffers(NamedTuple):
     """Each worker's row buffers (row t of each is worker t's): depth, shade, visible
-    polygon, shadow mask, the row's runs (starts, polygons, change marks; row_runs) and the
-    crossings of the row's polygons with it (spf: xl, tl, xr, tr; spi: al, bl, ar, br, at
-    their places in the row's bin; _nearest_polygons)."""
+    polygon, shadow mask and the row's runs (starts, polygons, change marks; row_runs)."""
 
     izr: np.ndarray
     shr: np.ndarray
@@ -594,32 +615,27 @@ class RowBuffers(NamedTuple):
     rs: np.ndarray
     rf: np.ndarray
     mk: np.ndarray
-    spf: np.ndarray
-    spi: np.ndarray
 
 
 @helper()
-def _worker_rows(t, nw, face, shadow, shade, runs, polys, mode, sp, vI, shadow_mode, spoly, rays,
-                 K, ft, first, items, sfirst, sitems, bufs):
+def _worker_rows(t, nw, face, shadow, shade, runs, polys, mode, sp, vI, shadow_mode, rays, K, ft,
+                 first, items, crossings, sfirst, sitems, scrossings, bufs):
     """Rows t, t + nw, ... of :func:`rasterize`; returns their (I_min, I_max).  Every array
     it is handed is borrowed (kernels._config.borrow: the caller holds them), so the
     per-row helpers pay no reference counts."""
-    (face, shadow, shade, K, runs, polys, sp, spoly, rays_, first, items, sfirst, sitems,
-     bufs) = borrow((face, shadow, shade, K, runs, polys, sp, spoly, rays, first, items, sfirst,
-                     sitems, bufs))
-    vx, vy, start, r0, r1 = polys.vx, polys.vy, polys.start, polys.r0, polys.r1
+    (face, shadow, shade, K, runs, polys, sp, rays_, first, items, crossings, sfirst, sitems,
+     scrossings, bufs) = borrow((face, shadow, shade, K, runs, polys, sp, rays, first, items,
+                                 crossings, sfirst, sitems, scrossings, bufs))
     plane, poly_id = polys.plane, polys.poly_id
     H, W = face.shape
     half = ft(0.5)
     izr, shr, fr, sr, rs, rf, mk = (bufs.izr[t], bufs.shr[t], bufs.fr[t], bufs.sr[t], bufs.rs[t],
                                     bufs.rf[t], bufs.mk[t])
-    spf, spi = bufs.spf[t], bufs.spi[t]
     a = np.inf
     b = -np.inf
     for row in range(t, H, nw):
         yc = ft(row) + half
-        _nearest_polygons(fr, izr, row, yc, vx, vy, start, r0, r1, plane, first, items, vI, spf,
-                          spi, ft)
+        _nearest_polygons(fr, izr, row, yc, plane, first, items, crossings, ft)
         for col in range(W):
             sr[col] = False
         runs.count[row] = 0
@@ -629,11 +645,11 @@ def _worker_rows(t, nw, face, shadow, shade, runs, polys, mode, sp, vI, shadow_m
                 runs.count[row] = n_runs
                 copy_into(runs.start[row], 0, rs, 0, n_runs + 1)
                 copy_into(runs.poly[row], 0, rf, 0, n_runs)
-            shade_row(mode, rs, rf, n_runs, shr, yc, vx, vy, start, plane,
-                      vI, sp.pscale, sp.value, sp.n_dot_r, sp,
-                      (spf, spi, items[first[row]:first[row + 1]]), ft)
+            shade_row(mode, rs, rf, n_runs, shr, row, yc, plane, vI, sp.pscale, sp.value,
+                      sp.n_dot_r, sp, crossings, ft)
             if shadow_mode == SHADOW_POLYGONS:
-                _shadow_polygons_row(rs, rf, n_runs, shr, sr, row, yc, poly_id, spoly, sfirst, sitems)
+                _shadow_polygons_row(rs, rf, n_runs, shr, sr, row, poly_id, sfirst, sitems,
+                                     scrossings)
             elif rays is not None:
                 _shadow_rays_row(rs, rf, n_runs, izr, shr, sr, mk, yc, poly_id, K, sp, rays_, ft)
             a, b = _store_row_range(shade[row], rs, rf, n_runs, shr, poly_id, K, a, b)
@@ -671,26 +687,25 @@ def rasterize(face, shadow, shade, runs, polys, mode, sp, shadow_mode, spoly, ra
     nw = max(1, workers)
     lo = np.empty(nw)   # filled by every worker
     hi = np.empty(nw)
-    # binning: each row visits only the polygons (and shadow polygons) whose rows hold it
+    # set-up: each polygon's (and shadow polygon's) crossings with its rows; binning: each
+    # row visits only the polygons whose rows hold it
     first, items = bin_rows(polys.r0, polys.r1, H)
-    if shadow_mode == SHADOW_POLYGONS:
-        sfirst, sitems = bin_rows(spoly.r0, spoly.r1, H)
-    else:
-        sfirst, sitems = bin_rows(spoly.r0[:0], spoly.r1[:0], H)
+    crossings = row_crossings(polys.vx, polys.vy, polys.start, polys.r0, polys.r1, H,
+                              sp.vI is not None, ft)
+    m = len(spoly.r0) if shadow_mode == SHADOW_POLYGONS else 0
+    sfirst, sitems = bin_rows(spoly.r0[:m], spoly.r1[:m], H)
+    scrossings = row_crossings(spoly.vx, spoly.vy, spoly.start[:m + 1], spoly.r0[:m],
+                               spoly.r1[:m], H, False, ft)
     # each worker's row buffers (a few rows' worth: they stay in cache and never reach
     # malloc's mmap threshold, whose fresh pages cost a fault each), allocated once a call;
     # face and shadow rows are copied out whole
-    nbin = 0            # the most polygons a row's bin holds
-    for row in range(H):
-        nbin = max(nbin, first[row + 1] - first[row])
     bufs = RowBuffers(np.empty((nw, W), ft), np.empty((nw, W), ft), np.empty((nw, W), face.dtype),
                       np.empty((nw, W), np.bool_), np.empty((nw, W + 1), np.int64),
-                      np.empty((nw, W), face.dtype), np.empty((nw, marks_len(W)), np.uint8),
-                      np.empty((nw, nbin, 4), polys.vx.dtype), np.empty((nw, nbin, 4), np.int64))
+                      np.empty((nw, W), face.dtype), np.empty((nw, marks_len(W)), np.uint8))
     for t in prange(nw):
         lo[t], hi[t] = _worker_rows(t, nw, face, shadow, shade, runs, polys, mode, sp, sp.vI,
-                                    shadow_mode, spoly, rays, K, ft, first, items, sfirst, sitems,
-                                    bufs)
+                                    shadow_mode, rays, K, ft, first, items, crossings, sfirst,
+                                    sitems, scrossings, bufs)
     a = np.inf
     b = -np.inf
     for t in range(nw):   # a loop: np.min would compile its own kernel (~0.4 s cold)
