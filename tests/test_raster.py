@@ -680,3 +680,30 @@ def test_a_helper_called_from_python_raises_and_its_callable_build_computes():
     rs2, rf2 = np.empty(7, np.int64), np.empty(6, np.int16)
     assert python_callable(raster.row_runs)(fr, rs2, rf2, mask) == 3
     assert np.array_equal(rs2[:4], rs[:4]) and np.array_equal(rf2[:3], rf[:3])
+
+
+@pytest.mark.parametrize("ft", [np.float64, np.float32])
+def test_a_runs_extremes_from_ordered_bits_are_the_floats_extremes(ft):
+    """_min_max_out takes a run's min and max as integer extremes of the floats' ordered
+    bits (kernels._config.ordered_bits): the values of comparing the floats, on shades and
+    on anything else (negative, subnormal, huge, infinite, signed zeros), and the run copied."""
+    from rasterjit.kernels import raster
+    min_max_out = python_callable(raster._min_max_out)
+    rng = np.random.default_rng(6)
+    specials = np.array([0.0, -0.0, 1e-320, -1e-320, 3e38, -3e38, np.inf, -np.inf, 1.0, -1.0])
+    for trial in range(300):
+        n = int(rng.integers(1, 70))
+        x = (rng.standard_normal(n) * 10.0 ** rng.integers(-30, 30)).astype(ft)
+        if trial % 3 == 0:
+            x = rng.choice(specials, n).astype(ft)
+        elif trial % 3 == 1:
+            x = np.abs(x)
+        c0 = int(rng.integers(0, n))
+        c1 = int(rng.integers(c0 + 1, n + 1))
+        out = np.full(n, 7.0, ft)
+        lo, hi = min_max_out(x, out, c0, c1)
+        assert ft(lo) == x[c0:c1].min() and ft(hi) == x[c0:c1].max(), (x[c0:c1], lo, hi)
+        if x[c0:c1].min() == 0 and (x[c0:c1] == 0).all():
+            assert np.signbit(ft(lo)) == np.signbit(x[c0:c1]).any()
+        np.testing.assert_array_equal(out[c0:c1], x[c0:c1])
+        assert (out[:c0] == 7).all() and (out[c1:] == 7).all()

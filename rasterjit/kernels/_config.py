@@ -108,3 +108,44 @@ def borrow(typingctx, value):
     def codegen(context, builder, sig, args):
         return _borrowed(context, builder, value, args[0])
     return value(value), codegen
+
+
+def _int_of(ft):
+    return nbtypes.int64 if ft.bitwidth == 64 else nbtypes.int32
+
+
+@intrinsic
+def ordered_bits(typingctx, x):
+    """An integer that orders as the float `x` does (float64 -> int64, float32 -> int32):
+    its IEEE 754 bits, with the bits below the sign flipped for negative numbers, so -0.0
+    orders just below +0.0 and NaN is not expected.  Integer min and max of these
+    vectorise without fast-math flags, where floating-point ones do not (LLVM keeps a
+    float min/max reduction scalar unless told there are no NaNs and no signed zeros).
+    :func:`float_of_ordered` is its inverse."""
+    if not isinstance(x, nbtypes.Float):
+        return None
+    it = _int_of(x)
+
+    def codegen(context, builder, sig, args):
+        b = builder.bitcast(args[0], context.get_value_type(it))
+        width = it.bitwidth
+        low = context.get_constant(it, (1 << (width - 1)) - 1)
+        sign = builder.ashr(b, context.get_constant(it, width - 1))   # all ones if negative
+        return builder.xor(b, builder.and_(sign, low))
+    return it(x), codegen
+
+
+@intrinsic
+def float_of_ordered(typingctx, k, like):
+    """The float (of the type of `like`) whose :func:`ordered_bits` are `k`."""
+    if not isinstance(like, nbtypes.Float) or not isinstance(k, nbtypes.Integer):
+        return None
+    it = _int_of(like)
+
+    def codegen(context, builder, sig, args):
+        b = context.cast(builder, args[0], k, it)
+        width = it.bitwidth
+        low = context.get_constant(it, (1 << (width - 1)) - 1)
+        sign = builder.ashr(b, context.get_constant(it, width - 1))
+        return builder.bitcast(builder.xor(b, builder.and_(sign, low)), context.get_value_type(like))
+    return like(k, like), codegen

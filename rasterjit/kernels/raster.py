@@ -40,7 +40,7 @@ from numba.cpython.unsafe.numbers import trailing_zeros
 
 from ..constants import (BILINEAR, EXACT, FLAT, I_LIMIT, IDS, NO_SHADOWS, PERSPECTIVE,  # noqa: F401
                          ROW_RUNS, SHADOW_POLYGONS, SHADOW_RAYS)
-from ._config import CACHE, ERRORS, borrow, helper, parallel_kernel
+from ._config import CACHE, ERRORS, borrow, float_of_ordered, helper, ordered_bits, parallel_kernel
 from .shadowgrid import (blocked_in, hits_box_lanes, lit_by_map, map_bounds, map_on, marches,
                          test_all)
 
@@ -520,34 +520,18 @@ def _rays_lanes(c0, c1, mark, own, izr, shr, sr, yc, cam, Lx, Ly, Lz, lo, hi, t_
 
 @helper()
 def _min_max_out(x, out, c0, c1):
-    """(min, max) of x[c0:c1] (c0 < c1, no NaN), with four independent pairs of running
-    extremes (one pair waits on its compare every element, four keep the pipeline full),
-    and x[c0:c1] copied to out[c0:c1] in the same pass."""
-    a0 = a1 = a2 = a3 = b0 = b1 = b2 = b3 = x[c0]
-    n4 = U(c0) + (U(c1 - c0) // U(4)) * U(4)
-    for c in range(U(c0), n4, U(4)):
-        g0 = x[c]
-        g1 = x[c + U(1)]
-        g2 = x[c + U(2)]
-        g3 = x[c + U(3)]
-        out[c] = g0
-        out[c + U(1)] = g1
-        out[c + U(2)] = g2
-        out[c + U(3)] = g3
-        a0 = g0 if g0 < a0 else a0
-        b0 = g0 if g0 > b0 else b0
-        a1 = g1 if g1 < a1 else a1
-        b1 = g1 if g1 > b1 else b1
-        a2 = g2 if g2 < a2 else a2
-        b2 = g2 if g2 > b2 else b2
-        a3 = g3 if g3 < a3 else a3
-        b3 = g3 if g3 > b3 else b3
-    for c in range(n4, U(c1)):
+    """(min, max) of x[c0:c1] (c0 < c1, no NaN), and x[c0:c1] copied to out[c0:c1] in the
+    same pass.  The extremes are taken of the floats' ordered bits (_config.ordered_bits),
+    integer min and max, which vectorise: the same values as comparing the floats (a -0.0
+    and a +0.0 in one run give -0.0 as the min, +0.0 as the max)."""
+    lo = hi = ordered_bits(x[c0])
+    for c in range(U(c0), U(c1)):
         g = x[c]
         out[c] = g
-        a0 = g if g < a0 else a0
-        b0 = g if g > b0 else b0
-    return min(min(a0, a1), min(a2, a3)), max(max(b0, b1), max(b2, b3))
+        k = ordered_bits(g)
+        lo = min(lo, k)
+        hi = max(hi, k)
+    return float_of_ordered(lo, x[c0]), float_of_ordered(hi, x[c0])
 
 
 @helper()
