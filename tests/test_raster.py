@@ -707,3 +707,37 @@ def test_a_runs_extremes_from_ordered_bits_are_the_floats_extremes(ft):
             assert np.signbit(ft(lo)) == np.signbit(x[c0:c1]).any()
         np.testing.assert_array_equal(out[c0:c1], x[c0:c1])
         assert (out[:c0] == 7).all() and (out[c1:] == 7).all()
+
+
+def test_crossings_of_rows_float32_rounds_are_the_row_by_row_ones():
+    """Beyond row 2^24 float32 rounds a row's centre (row + 0.5) to a neighbour's; the
+    crossings edge by edge still give each row what the row-by-row rule gives with the
+    same rounded centres (a frame 2^26 rows tall fits render()'s sample limit at width 2)."""
+    from rasterjit.kernels import raster
+    crossings_of = python_callable(raster.row_crossings)
+    ft = np.float32
+    H = 1 << 26
+    rng = np.random.default_rng(12)
+    polys = []
+    for k in range(60):
+        y0 = float(rng.choice([2 ** 24, 2 ** 25, 3 * 2 ** 24])) + float(rng.integers(-6, 6))
+        p = np.array([[0.0, y0], [1.7, y0 + rng.uniform(0, 9)], [0.9, y0 + rng.uniform(3, 14)]])
+        polys.append(p.astype(ft))
+    vx = np.ascontiguousarray(np.concatenate([p[:, 0] for p in polys]))
+    vy = np.ascontiguousarray(np.concatenate([p[:, 1] for p in polys]))
+    start = np.arange(0, 3 * len(polys) + 1, 3, dtype=np.int64)
+    r0 = np.array([int(p[:, 1].min()) - 8 for p in polys], np.int64)
+    r1 = np.array([int(p[:, 1].max()) + 8 for p in polys], np.int64)
+    base, xs, es = crossings_of(vx, vy, start, r0, r1, H, True, ft)
+    spans = 0
+    for f in range(len(polys)):
+        for row in range(r0[f], r1[f]):
+            want = _row_span(vx, vy, start[f], start[f + 1], ft(row) + ft(0.5))
+            j = base[f] + row
+            if want is None:
+                assert not xs[0, j] < xs[2, j], (f, row)
+                continue
+            spans += 1
+            got = (xs[0, j], xs[1, j], es[0, j], es[1, j], xs[2, j], xs[3, j], es[2, j], es[3, j])
+            assert got == want, (f, row, got, want)
+    assert spans > 100

@@ -96,10 +96,13 @@ def row_crossings(vx, vy, start, r0, r1, H, edges, ft):
             ax = vx[ta]
             dx = vx[tb] - ax
             dy = by - ay
-            # the rows the edge may cross, one more each side than its ends' rows (the
-            # loop tests each row exactly); clamped in floating point, as col_range does
-            lo = min(max(ay - ft(1.0), ft(-1.0)), ft(H + 1))
-            hi = min(max(by + ft(1.0), ft(-1.0)), ft(H + 1))
+            # the rows the edge may cross, with a margin the loop's exact test trims: two
+            # rows each side, more where float32 rounds the row centres (rows beyond
+            # 2^24); in float64, clamped before conversion, as col_range does
+            ay64 = np.float64(ay)
+            by64 = np.float64(by)
+            lo = min(max(ay64 - 2.0 - abs(ay64) * 1e-6, -1.0), H + 1.0)
+            hi = min(max(by64 + 2.0 + abs(by64) * 1e-6, -1.0), H + 1.0)
             ra = max(a, math.ceil(lo))
             rb = min(b, math.ceil(hi))
             if rb <= ra:
