@@ -506,6 +506,35 @@ def _row_span(vx, vy, s, e, yc):
     return (*left, *right)
 
 
+def _packed(polys):
+    """A list of (k, 2) vertex arrays as the kernels take polygons: vx, vy, start."""
+    vx = np.ascontiguousarray(np.concatenate([p[:, 0] for p in polys]))
+    vy = np.ascontiguousarray(np.concatenate([p[:, 1] for p in polys]))
+    start = np.concatenate([[0], np.cumsum([len(p) for p in polys])]).astype(np.int64)
+    return vx, vy, start
+
+
+def _assert_crossings_are_row_spans(vx, vy, start, r0, r1, H, ft) -> int:
+    """row_crossings of the polygons against _row_span on every row r0[f]:r1[f] (clipped to
+    0:H) of each, bit for bit (crossings, fractions, edges; no span where it finds none);
+    returns how many rows had a span."""
+    from rasterjit.kernels import raster
+    base, xs, es = python_callable(raster.row_crossings)(vx, vy, start, r0, r1, H, True, ft)
+    assert xs.dtype == ft
+    spans = 0
+    for f in range(len(r0)):
+        for row in range(max(r0[f], 0), min(r1[f], H)):
+            want = _row_span(vx, vy, start[f], start[f + 1], ft(row) + ft(0.5))
+            j = base[f] + row
+            if want is None:
+                assert not xs[0, j] < xs[2, j], (f, row)
+                continue
+            spans += 1
+            got = (xs[0, j], xs[1, j], es[0, j], es[1, j], xs[2, j], xs[3, j], es[2, j], es[3, j])
+            assert got == want, (f, row, got, want)
+    return spans
+
+
 def _random_polygons(rng, n, H, ft):
     """Convex polygons (triangles and quads) for the crossings' tests: vertices on pixel
     centres and rows, shared coordinates, horizontal edges, slivers and huge ones."""
@@ -526,9 +555,7 @@ def _random_polygons(rng, n, H, ft):
         c = p.mean(axis=0)
         p = p[np.argsort(np.arctan2(p[:, 1] - c[1], p[:, 0] - c[0]))]   # convex for m = 3, 4 boxes
         polys.append(p.astype(ft))
-    vx = np.ascontiguousarray(np.concatenate([p[:, 0] for p in polys]))
-    vy = np.ascontiguousarray(np.concatenate([p[:, 1] for p in polys]))
-    start = np.concatenate([[0], np.cumsum([len(p) for p in polys])]).astype(np.int64)
+    vx, vy, start = _packed(polys)
     ymin = np.array([p[:, 1].min() for p in polys], np.float64)
     ymax = np.array([p[:, 1].max() for p in polys], np.float64)
     r0 = np.clip(np.ceil(ymin - 0.5), -2, H + 2).astype(np.int64)
@@ -541,26 +568,10 @@ def test_crossings_edge_by_edge_are_the_row_by_row_ones_bit_for_bit(ft):
     """row_crossings (edge by edge, every polygon's rows at once) gives every row of every
     polygon the crossings, fractions and edges of the plain row-by-row statement of the
     fill rule (_row_span), bit for bit, and no span where that finds none."""
-    from rasterjit.kernels import raster
-    crossings_of = python_callable(raster.row_crossings)
     rng = np.random.default_rng(4)
     H = 23
     vx, vy, start, r0, r1 = _random_polygons(rng, 300, H, ft)
-    base, xs, es = crossings_of(vx, vy, start, r0, r1, H, True, ft)
-    assert xs.dtype == ft
-    spans = 0
-    for f in range(len(r0)):
-        for row in range(max(r0[f], 0), min(r1[f], H)):
-            want = _row_span(vx, vy, start[f], start[f + 1], ft(row) + ft(0.5))
-            j = base[f] + row
-            if want is None:
-                assert not xs[0, j] < xs[2, j], (f, row)
-                continue
-            spans += 1
-            xl, tl, al, bl, xr, tr, ar, br = want
-            got = (xs[0, j], xs[1, j], es[0, j], es[1, j], xs[2, j], xs[3, j], es[2, j], es[3, j])
-            assert got == (xl, tl, al, bl, xr, tr, ar, br), (f, row, got, want)
-    assert spans > 1000
+    assert _assert_crossings_are_row_spans(vx, vy, start, r0, r1, H, ft) > 1000
 
 
 def test_binned_depth_test_equals_every_polygon_on_every_row():
@@ -713,8 +724,6 @@ def test_crossings_of_rows_float32_rounds_are_the_row_by_row_ones():
     """Beyond row 2^24 float32 rounds a row's centre (row + 0.5) to a neighbour's; the
     crossings edge by edge still give each row what the row-by-row rule gives with the
     same rounded centres (a frame 2^26 rows tall fits render()'s sample limit at width 2)."""
-    from rasterjit.kernels import raster
-    crossings_of = python_callable(raster.row_crossings)
     ft = np.float32
     H = 1 << 26
     rng = np.random.default_rng(12)
@@ -723,21 +732,7 @@ def test_crossings_of_rows_float32_rounds_are_the_row_by_row_ones():
         y0 = float(rng.choice([2 ** 24, 2 ** 25, 3 * 2 ** 24])) + float(rng.integers(-6, 6))
         p = np.array([[0.0, y0], [1.7, y0 + rng.uniform(0, 9)], [0.9, y0 + rng.uniform(3, 14)]])
         polys.append(p.astype(ft))
-    vx = np.ascontiguousarray(np.concatenate([p[:, 0] for p in polys]))
-    vy = np.ascontiguousarray(np.concatenate([p[:, 1] for p in polys]))
-    start = np.arange(0, 3 * len(polys) + 1, 3, dtype=np.int64)
+    vx, vy, start = _packed(polys)
     r0 = np.array([int(p[:, 1].min()) - 8 for p in polys], np.int64)
     r1 = np.array([int(p[:, 1].max()) + 8 for p in polys], np.int64)
-    base, xs, es = crossings_of(vx, vy, start, r0, r1, H, True, ft)
-    spans = 0
-    for f in range(len(polys)):
-        for row in range(r0[f], r1[f]):
-            want = _row_span(vx, vy, start[f], start[f + 1], ft(row) + ft(0.5))
-            j = base[f] + row
-            if want is None:
-                assert not xs[0, j] < xs[2, j], (f, row)
-                continue
-            spans += 1
-            got = (xs[0, j], xs[1, j], es[0, j], es[1, j], xs[2, j], xs[3, j], es[2, j], es[3, j])
-            assert got == want, (f, row, got, want)
-    assert spans > 100
+    assert _assert_crossings_are_row_spans(vx, vy, start, r0, r1, H, ft) > 100

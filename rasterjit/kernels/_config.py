@@ -114,6 +114,15 @@ def _int_of(ft):
     return nbtypes.int64 if ft.bitwidth == 64 else nbtypes.int32
 
 
+def _flip_below_sign(context, builder, b, it):
+    """b (of integer type it) with the bits below the sign flipped if b is negative: the
+    map between a float's bits and its ordered bits, both ways (it is its own inverse)."""
+    width = it.bitwidth
+    low = context.get_constant(it, (1 << (width - 1)) - 1)
+    sign = builder.ashr(b, context.get_constant(it, width - 1))   # all ones if negative
+    return builder.xor(b, builder.and_(sign, low))
+
+
 @intrinsic
 def ordered_bits(typingctx, x):
     """An integer that orders as the float `x` does (float64 -> int64, float32 -> int32):
@@ -128,10 +137,7 @@ def ordered_bits(typingctx, x):
 
     def codegen(context, builder, sig, args):
         b = builder.bitcast(args[0], context.get_value_type(it))
-        width = it.bitwidth
-        low = context.get_constant(it, (1 << (width - 1)) - 1)
-        sign = builder.ashr(b, context.get_constant(it, width - 1))   # all ones if negative
-        return builder.xor(b, builder.and_(sign, low))
+        return _flip_below_sign(context, builder, b, it)
     return it(x), codegen
 
 
@@ -143,9 +149,6 @@ def float_of_ordered(typingctx, k, like):
     it = _int_of(like)
 
     def codegen(context, builder, sig, args):
-        b = context.cast(builder, args[0], k, it)
-        width = it.bitwidth
-        low = context.get_constant(it, (1 << (width - 1)) - 1)
-        sign = builder.ashr(b, context.get_constant(it, width - 1))
-        return builder.bitcast(builder.xor(b, builder.and_(sign, low)), context.get_value_type(like))
+        b = _flip_below_sign(context, builder, context.cast(builder, args[0], k, it), it)
+        return builder.bitcast(b, context.get_value_type(like))
     return like(k, like), codegen
