@@ -11,8 +11,12 @@ ground) is rendered at 160x128, 640x480 and 1920x1080 with each configuration:
   skips it).
 
 Timing: every configuration is called once untimed (JIT compile or cache load), then
-``--repeats`` timed calls per scene, round-robin over the configurations with the starting
-one rotating each round, so drifts of the machine hit all of them alike; ``threads=2``.
+``--repeats`` timed samples per scene, each a batch of consecutive renders of about BATCH_MS
+(one render from 640x480 up; LCD frames a few dozen, as a loop or an animation renders
+them), round-robin over the configurations with the starting one rotating each round, so
+drifts of the machine hit all of them alike; on ``--threads``
+Numba threads (default 2), render() called as a user calls it, without ``threads``, so it
+picks its own count under them (one thread for frames below render.SMALL_FRAME samples).
 Reported: the median per scene; "ms/frame" is the mean over the four scenes of those
 medians.  Compile time is measured apart (``--compile``): ``fresh`` runs each configuration
 in a fresh subprocess with an empty ``NUMBA_CACHE_DIR`` and reports its first call minus
@@ -65,7 +69,8 @@ import numpy as np
 
 import rasterjit  # noqa: F401
 from bench.host import CpuMeter, cpu_model, wait_quiet
-from rasterjit.render import LINES, PRECISIONS, REFERENCE, SAMPLES, SHADINGS, SHADOWS, render
+from rasterjit.render import (LINES, PRECISIONS, REFERENCE, SAMPLES, SHADINGS, SHADOWS,
+                              SMALL_FRAME, render)
 from rasterjit.scene import (Axes, Camera, Cube, Ground, Light, Scene, SceneError, Screen,
                              demo_scene, parse_size)
 
@@ -278,6 +283,26 @@ def _time_call(fn: Callable[[], Any]) -> tuple[float, Any]:
     return (time.perf_counter() - t0) * 1e3, out
 
 
+#: A timed sample of a configuration is a batch of consecutive renders of it lasting about
+#: this long (at most BATCH_MAX renders): one render of an LCD frame lasts ~0.1 ms, and one
+#: timed alone, just after other configurations ran, reads its code and data cold (2-3x
+#: slower than the same frame rendered again, as a user's loop or animation renders it).
+BATCH_MS = 2.0
+BATCH_MAX = 50
+
+
+def _time_batch(fn: Callable[[], Any], n: int) -> float:
+    """ms per call of `n` consecutive calls of fn (each call's result dropped before the next)."""
+    t0 = time.perf_counter()
+    for _ in range(n):
+        fn()
+    return (time.perf_counter() - t0) * 1e3 / n
+
+
+def _batch_size(ms: float) -> int:
+    return max(1, min(BATCH_MAX, math.ceil(BATCH_MS / max(ms, 1e-6))))
+
+
 def run_block(scene: Scene, scene_name: str, size: tuple[int, int], configs: dict[str, dict],
               repeats: int, threads: int, ref_frame, progress: Progress,
               budget: list[float] | None = None, busy: float = 0.25) -> dict[str, dict]:
@@ -292,11 +317,14 @@ def run_block(scene: Scene, scene_name: str, size: tuple[int, int], configs: dic
     names = list(configs)
     out: dict[str, dict] = {}
     tag = f"{size[0]}x{size[1]} {scene_name}"
+    batch: dict[str, int] = {}
     for name in names:
-        first, frame = _time_call(lambda: render(sc, **configs[name], threads=threads))
+        first, frame = _time_call(lambda: render(sc, **configs[name]))
         out[name] = {"first_call_ms": first, "samples_ms": [], "errors_raw": compare(frame, ref_frame),
                      "stages": list(frame.stages)}
         del frame
+        batch[name] = _batch_size(_time_call(lambda: render(sc, **configs[name]))[0])
+        out[name]["batch"] = batch[name]
         progress.update(1, f"{tag} warm-up")
     meter = CpuMeter()
     r = dropped = 0
@@ -306,7 +334,7 @@ def run_block(scene: Scene, scene_name: str, size: tuple[int, int], configs: dic
         meter.start()
         got = {}
         for name in names[k:] + names[:k]:
-            ms, _ = _time_call(lambda: render(sc, **configs[name], threads=threads))
+            ms = _time_batch(lambda: render(sc, **configs[name]), batch[name])
             got[name] = ms
         share = meter.stop()
         if (share is not None and share > busy and budget is not None and budget[0] > 0
@@ -334,12 +362,13 @@ t0 = time.perf_counter()
 import rasterjit
 from rasterjit.render import render
 t1 = time.perf_counter()
-cfg = json.loads(sys.argv[1]); threads = int(sys.argv[2])
+import numba
+cfg = json.loads(sys.argv[1]); numba.set_num_threads(int(sys.argv[2]))
 scene = rasterjit.demo_scene()
-t2 = time.perf_counter(); render(scene, **cfg, threads=threads); t3 = time.perf_counter()
+t2 = time.perf_counter(); render(scene, **cfg); t3 = time.perf_counter()
 warm = []
 for _ in range(3):
-    a = time.perf_counter(); render(scene, **cfg, threads=threads); warm.append(time.perf_counter() - a)
+    a = time.perf_counter(); render(scene, **cfg); warm.append(time.perf_counter() - a)
 print(json.dumps({"import_s": t1 - t0, "first_call_s": t3 - t2, "warm_median_s": statistics.median(warm),
                   "package": rasterjit.__file__}))
 """
@@ -399,6 +428,7 @@ def run(sizes, repeats: dict[tuple[int, int], int], threads: int, product: bool,
     """The whole measurement; `repeats` maps each size to its timed renders per config and
     scene.  At PRODUCT_SIZE with `product`, every combination is measured in one block and
     the main configurations' rows are taken from it (one consistent measurement)."""
+    numba.set_num_threads(threads)   # render() picks its count under these, as for a user
     sc = scenes()
     mains = main_configs()
     prods = product_configs() if product and PRODUCT_SIZE in sizes else {}
@@ -413,6 +443,7 @@ def run(sizes, repeats: dict[tuple[int, int], int], threads: int, product: bool,
     result: dict[str, Any] = {
         "sizes": [f"{w}x{h}" for w, h in sizes],
         "repeats": {f"{w}x{h}": repeats[(w, h)] for w, h in sizes}, "threads": threads,
+        "small_frame": SMALL_FRAME,
         "busy_threshold": busy, "scenes": {k: v.to_dict() for k, v in sc.items()},
         "configs": {k: v for k, v in mains.items()},
         "baseline": BASELINE, "fastest": FASTEST, "reference": dict(REFERENCE),
@@ -426,7 +457,7 @@ def run(sizes, repeats: dict[tuple[int, int], int], threads: int, product: bool,
             if wait_quiet_s > 0:
                 wait_quiet(budget)
             meter.start()
-            ref = render(sc[sname].with_size(*size), **REFERENCE, threads=threads)
+            ref = render(sc[sname].with_size(*size), **REFERENCE)
             progress.update(1, f"{size[0]}x{size[1]} {sname} reference frame")
             rec = run_block(sc[sname], sname, size, names_cfgs, repeats[size], threads, ref,
                             progress, budget if wait_quiet_s > 0 else None, busy)
@@ -537,8 +568,11 @@ def markdown(res: dict[str, Any]) -> str:
         "",
         f"Scenes: {', '.join(SCENES)} (see bench/tradeoff.py). ms/frame: the mean over the "
         f"{len(SCENES)} scenes of each scene's median of "
-        + ", ".join(f"{n} ({k})" for k, n in res["repeats"].items()) + " timed renders after "
-        f"one warm-up render (round-robin over the configurations, threads={res['threads']}; "
+        + ", ".join(f"{n} ({k})" for k, n in res["repeats"].items()) + " timed samples (each "
+        f"a batch of consecutive renders lasting about {BATCH_MS:g} ms, one render for the "
+        f"larger frames) after one warm-up render (round-robin over the configurations, on {res['threads']} Numba "
+        f"threads: render() called without `threads`, so frames below {res.get('small_frame', 65536):,} "
+        f"samples run on one, as a user's call does; "
         f"a round during which other processes used more than "
         f"{100 * res['busy_threshold']:.0f} % of the CPU was run again). "
         f"Errors against the reference configuration at the same size, pooled over the scenes: "

@@ -170,3 +170,34 @@ def test_the_benchmark_runs_as_a_module_of_the_checkout():
     assert p.returncode == 0, p.stderr
     for flag in ("--quick", "--sizes", "--repeats", "--out"):
         assert flag in p.stdout
+
+
+def test_renders_are_timed_as_a_user_calls_them(monkeypatch):
+    """Each timed sample is a batch of consecutive renders of one configuration, and render()
+    is called without ``threads`` (it picks one thread for an LCD frame, as a user's call
+    does): a render timed alone, or forced onto two threads, reads 2x slower than a user's
+    loop at 160x128."""
+    sys.path.insert(0, str(ROOT))
+    from bench import tradeoff
+    import rasterjit
+
+    calls = []
+    real = tradeoff.render
+
+    def recording(scene, **kw):
+        calls.append(kw)
+        return real(scene, **kw)
+    monkeypatch.setattr(tradeoff, "render", recording)
+    scene = rasterjit.demo_scene()
+    ref = real(scene.with_size(40, 32), **REFERENCE)
+    configs = {"baseline": BASELINE, "fastest": FASTEST}
+    out = tradeoff.run_block(scene, "seed", (40, 32), configs, 2, 2, ref, tradeoff.Progress(1, False))
+    assert calls and all("threads" not in kw for kw in calls)
+    for name in configs:
+        n = out[name]["batch"]
+        assert 1 <= n <= tradeoff.BATCH_MAX
+        assert len(out[name]["samples_ms"]) == 2
+    # warm-up and calibration, then `batch` renders a sample
+    per_config = {name: sum(kw == cfg for kw in calls) for name, cfg in configs.items()}
+    assert per_config == {name: 2 + 2 * out[name]["batch"] for name in configs}
+    assert tradeoff._batch_size(10.0) == 1 and tradeoff._batch_size(1e-9) == tradeoff.BATCH_MAX
