@@ -12,8 +12,8 @@ ground) is rendered at 160x128, 640x480 and 1920x1080 with each configuration:
 
 Timing: every configuration is called once untimed (JIT compile or cache load), then
 ``--repeats`` timed samples per scene, each a batch of consecutive renders of about BATCH_MS
-(one render from 640x480 up; LCD frames a few dozen, as a loop or an animation renders
-them), round-robin over the configurations with the starting one rotating each round, so
+after an untimed one (a few renders from 640x480 up, one at 1080p; LCD frames dozens, as a
+loop or an animation renders them), round-robin over the configurations with the starting one rotating each round, so
 drifts of the machine hit all of them alike; on ``--threads``
 Numba threads (default 2), render() called as a user calls it, without ``threads``, so it
 picks its own count under them (one thread for frames below render.SMALL_FRAME samples).
@@ -284,15 +284,18 @@ def _time_call(fn: Callable[[], Any]) -> tuple[float, Any]:
 
 
 #: A timed sample of a configuration is a batch of consecutive renders of it lasting about
-#: this long (at most BATCH_MAX renders): one render of an LCD frame lasts ~0.1 ms, and one
-#: timed alone, just after other configurations ran, reads its code and data cold (2-3x
-#: slower than the same frame rendered again, as a user's loop or animation renders it).
-BATCH_MS = 2.0
-BATCH_MAX = 50
+#: this long (at most BATCH_MAX renders), after one untimed render: an LCD frame lasts
+#: ~0.1 ms, and its first renders just after other configurations ran read their code and
+#: data cold (a batch of 5 read 2-3x slower than a user's loop or animation of the same
+#: frame).
+BATCH_MS = 10.0
+BATCH_MAX = 200
 
 
 def _time_batch(fn: Callable[[], Any], n: int) -> float:
-    """ms per call of `n` consecutive calls of fn (each call's result dropped before the next)."""
+    """ms per call of `n` consecutive calls of fn after one untimed call (each call's result
+    dropped before the next)."""
+    fn()
     t0 = time.perf_counter()
     for _ in range(n):
         fn()
@@ -323,7 +326,8 @@ def run_block(scene: Scene, scene_name: str, size: tuple[int, int], configs: dic
         out[name] = {"first_call_ms": first, "samples_ms": [], "errors_raw": compare(frame, ref_frame),
                      "stages": list(frame.stages)}
         del frame
-        batch[name] = _batch_size(_time_call(lambda: render(sc, **configs[name]))[0])
+        batch[name] = _batch_size(statistics.median(
+            _time_call(lambda: render(sc, **configs[name]))[0] for _ in range(3)))
         out[name]["batch"] = batch[name]
         progress.update(1, f"{tag} warm-up")
     meter = CpuMeter()
@@ -569,8 +573,8 @@ def markdown(res: dict[str, Any]) -> str:
         f"Scenes: {', '.join(SCENES)} (see bench/tradeoff.py). ms/frame: the mean over the "
         f"{len(SCENES)} scenes of each scene's median of "
         + ", ".join(f"{n} ({k})" for k, n in res["repeats"].items()) + " timed samples (each "
-        f"a batch of consecutive renders lasting about {BATCH_MS:g} ms, one render for the "
-        f"larger frames) after one warm-up render (round-robin over the configurations, on {res['threads']} Numba "
+        f"a batch of consecutive renders lasting about {BATCH_MS:g} ms after an untimed one, "
+        f"as a loop or animation renders them) after one warm-up render (round-robin over the configurations, on {res['threads']} Numba "
         f"threads: render() called without `threads`, so frames below {res.get('small_frame', 65536):,} "
         f"samples run on one, as a user's call does; "
         f"a round during which other processes used more than "

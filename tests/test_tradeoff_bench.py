@@ -173,10 +173,11 @@ def test_the_benchmark_runs_as_a_module_of_the_checkout():
 
 
 def test_renders_are_timed_as_a_user_calls_them(monkeypatch):
-    """Each timed sample is a batch of consecutive renders of one configuration, and render()
-    is called without ``threads`` (it picks one thread for an LCD frame, as a user's call
-    does): a render timed alone, or forced onto two threads, reads 2x slower than a user's
-    loop at 160x128."""
+    """Each timed sample is a batch of consecutive renders of one configuration after an
+    untimed one, and render() is called without ``threads`` (it picks one thread for an LCD
+    frame, as a user's call does): a render timed alone or in a short batch just after other
+    configurations, or forced onto two threads, reads 2x slower than a user's loop at
+    160x128."""
     sys.path.insert(0, str(ROOT))
     from bench import tradeoff
     import rasterjit
@@ -197,7 +198,7 @@ def test_renders_are_timed_as_a_user_calls_them(monkeypatch):
         n = out[name]["batch"]
         assert 1 <= n <= tradeoff.BATCH_MAX
         assert len(out[name]["samples_ms"]) == 2
-    # warm-up and calibration, then `batch` renders a sample
+    # warm-up and three calibration renders, then an untimed and `batch` timed renders a sample
     per_config = {name: sum(kw == cfg for kw in calls) for name, cfg in configs.items()}
-    assert per_config == {name: 2 + 2 * out[name]["batch"] for name in configs}
+    assert per_config == {name: 4 + 2 * (1 + out[name]["batch"]) for name in configs}
     assert tradeoff._batch_size(10.0) == 1 and tradeoff._batch_size(1e-9) == tradeoff.BATCH_MAX
