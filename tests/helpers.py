@@ -26,10 +26,25 @@ def with_scale(scene: rj.Scene, scale: float) -> rj.Scene:
     return dataclasses.replace(scene, screen=dataclasses.replace(scene.screen, scale=scale))
 
 
+#: The bounds-checked rerun of the kernel tests (checked_run) compiles uncached, at nice 19,
+#: beside the rest of the suite: a process it starts can wait minutes for a core (the CLI's
+#: first frame once took more than 300 s there on a slow hour of the VM), so its hang guards
+#: are this many times longer; the rerun keeps its own guard (checked_run.TIMEOUT), and the
+#: suite's own run of the same tests keeps the short one.
+CHECKED_SLACK = 8
+
+
+def hang_guard(seconds: float) -> float:
+    """A subprocess's timeout: `seconds`, or CHECKED_SLACK times it in the checked build."""
+    from rasterjit.kernels._config import BOUNDSCHECK
+    return seconds * CHECKED_SLACK if BOUNDSCHECK else seconds
+
+
 def run_cli(*args: str, timeout: float = 300, cwd=None) -> subprocess.CompletedProcess:
-    """Run the real console entry point in a fresh interpreter (in `cwd`, default this one's)."""
+    """Run the real console entry point in a fresh interpreter (in `cwd`, default this
+    one's), with `timeout` as its hang guard (hang_guard)."""
     return subprocess.run([sys.executable, "-m", "rasterjit", *args], capture_output=True,
-                          text=True, timeout=timeout, cwd=cwd)
+                          text=True, timeout=hang_guard(timeout), cwd=cwd)
 
 
 def no_runs(H: int, index_type) -> "rj.kernels.Runs":

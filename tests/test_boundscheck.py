@@ -32,6 +32,17 @@ def test_checked_build_is_serial_and_uncached():
     assert (kconfig.PARALLEL, kconfig.CACHE) == (not kconfig.BOUNDSCHECK,) * 2
 
 
+def test_subprocess_hang_guards_are_longer_in_the_checked_build():
+    """The checked rerun runs starved (nice 19, beside the suite), so the processes its
+    tests start get CHECKED_SLACK times their timeout there (helpers.hang_guard)."""
+    import helpers
+    code = "import helpers; print(helpers.hang_guard(300))"
+    r = subprocess.run([sys.executable, "-c", code], env=dict(os.environ, NUMBA_BOUNDSCHECK="1"),
+                       cwd=checked_run.HERE, capture_output=True, text=True, timeout=120)
+    assert float(r.stdout) == 300 * helpers.CHECKED_SLACK, r.stderr
+    assert helpers.hang_guard(300) == (300 * helpers.CHECKED_SLACK if kconfig.BOUNDSCHECK else 300)
+
+
 def test_an_out_of_bounds_write_is_caught_in_the_checked_build():
     # proves the checked run can fail: the same serial prange pattern the kernels use
     code = """

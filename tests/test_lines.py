@@ -11,6 +11,8 @@ from hypothesis import strategies as st
 from rasterjit.kernels import draw_lines, draw_lines_wu
 from rasterjit.kernels import lines as lines_mod
 
+from helpers import hang_guard
+
 WHITE = np.array([[255, 255, 255]], dtype=np.uint8)
 
 
@@ -120,7 +122,8 @@ def test_a_thousand_far_lines_finish_quickly():
         draw_lines(img, x0, y0, x1, y1, np.full((n, 3), 255, np.uint8))
         print(int((img[:, :, 0] > 0).sum()))
     """)
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       timeout=hang_guard(120))
     assert r.returncode == 0, r.stderr
     assert int(r.stdout) > 1000 * 500  # each crosses the screen: hundreds of pixels a line
 
