@@ -13,8 +13,8 @@ ground) is rendered at 160x128, 640x480 and 1920x1080 with each configuration:
 Timing: every configuration is called once untimed (JIT compile or cache load), then
 ``--repeats`` timed samples per scene, each a batch of consecutive renders of about BATCH_MS
 after an untimed one (a few renders from 640x480 up, one at 1080p; LCD frames dozens, as a
-loop or an animation renders them), round-robin over the configurations with the starting one rotating each round, so
-drifts of the machine hit all of them alike; on ``--threads``
+loop or an animation renders them), round-robin over the configurations with the starting
+one rotating each round, so drifts of the machine hit all of them alike; on ``--threads``
 Numba threads (default 2), render() called as a user calls it, without ``threads``, so it
 picks its own count under them (one thread for frames below render.SMALL_FRAME samples).
 Reported: the median per scene; "ms/frame" is the mean over the four scenes of those
@@ -307,13 +307,15 @@ def _batch_size(ms: float) -> int:
 
 
 def run_block(scene: Scene, scene_name: str, size: tuple[int, int], configs: dict[str, dict],
-              repeats: int, threads: int, ref_frame, progress: Progress,
+              repeats: int, ref_frame, progress: Progress,
               budget: list[float] | None = None, busy: float = 0.25) -> dict[str, dict]:
-    """Warm-up + `repeats` round-robin timed renders of every config on one scene at one size.
+    """Warm-up + `repeats` round-robin timed samples (batches of renders, _time_batch) of
+    every config on one scene at one size, on the Numba threads run() set.
 
     A round during which other processes used more than `busy` of the CPU is thrown away and
     run again after waiting for a quiet machine, while the shared wait `budget` (seconds)
-    lasts.  Returns per config: first-call ms, timed samples (ms), raw error sums against
+    lasts.  Returns per config: first-call ms, the batch size, timed samples (ms a render),
+    raw error sums against
     `ref_frame` (rendered by the caller with the reference config); and under the key
     ``None`` the block's round statistics."""
     sc = scene.with_size(*size)
@@ -429,7 +431,7 @@ def _key(cfg: dict[str, Any]) -> str:
 def run(sizes, repeats: dict[tuple[int, int], int], threads: int, product: bool,
         compile_method: str, wait_quiet_s: float, progress_on: bool = True,
         busy: float = 0.10) -> dict[str, Any]:
-    """The whole measurement; `repeats` maps each size to its timed renders per config and
+    """The whole measurement; `repeats` maps each size to its timed samples per config and
     scene.  At PRODUCT_SIZE with `product`, every combination is measured in one block and
     the main configurations' rows are taken from it (one consistent measurement)."""
     numba.set_num_threads(threads)   # render() picks its count under these, as for a user
@@ -463,7 +465,7 @@ def run(sizes, repeats: dict[tuple[int, int], int], threads: int, product: bool,
             meter.start()
             ref = render(sc[sname].with_size(*size), **REFERENCE)
             progress.update(1, f"{size[0]}x{size[1]} {sname} reference frame")
-            rec = run_block(sc[sname], sname, size, names_cfgs, repeats[size], threads, ref,
+            rec = run_block(sc[sname], sname, size, names_cfgs, repeats[size], ref,
                             progress, budget if wait_quiet_s > 0 else None, busy)
             del ref
             bkey = f"{key} {size[0]}x{size[1]} {sname}"
@@ -574,9 +576,10 @@ def markdown(res: dict[str, Any]) -> str:
         f"{len(SCENES)} scenes of each scene's median of "
         + ", ".join(f"{n} ({k})" for k, n in res["repeats"].items()) + " timed samples (each "
         f"a batch of consecutive renders lasting about {BATCH_MS:g} ms after an untimed one, "
-        f"as a loop or animation renders them) after one warm-up render (round-robin over the configurations, on {res['threads']} Numba "
-        f"threads: render() called without `threads`, so frames below {res.get('small_frame', 65536):,} "
-        f"samples run on one, as a user's call does; "
+        f"as a loop or animation renders them) after one warm-up render (round-robin over "
+        f"the configurations, on {res['threads']} Numba threads: render() called without "
+        f"`threads`, so frames below {res['small_frame']:,} samples run on one, as a user's "
+        f"call does; "
         f"a round during which other processes used more than "
         f"{100 * res['busy_threshold']:.0f} % of the CPU was run again). "
         f"Errors against the reference configuration at the same size, pooled over the scenes: "

@@ -192,7 +192,7 @@ def test_renders_are_timed_as_a_user_calls_them(monkeypatch):
     scene = rasterjit.demo_scene()
     ref = real(scene.with_size(40, 32), **REFERENCE)
     configs = {"baseline": BASELINE, "fastest": FASTEST}
-    out = tradeoff.run_block(scene, "seed", (40, 32), configs, 2, 2, ref, tradeoff.Progress(1, False))
+    out = tradeoff.run_block(scene, "seed", (40, 32), configs, 2, ref, tradeoff.Progress(1, False))
     assert calls and all("threads" not in kw for kw in calls)
     for name in configs:
         n = out[name]["batch"]
